@@ -1,0 +1,139 @@
+"""Physical parameters of the emulated stage (paper Table 1 plus our documented choices).
+
+Everything is SI: m, rad, s, kg, N, N m, A, V. The paper's Table 1 values are the
+defaults; what the paper leaves open (friction law, pre-sliding stiffness, winding
+resistance, encoder resolution, sensor noise) is chosen here and justified in
+docs/physics.md, calibrated so that the stage reproduces the paper's open-loop
+response, its KPu and its sensor noise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, replace
+
+LEAD_M_PER_REV = 2e-3
+"""Ballscrew lead (Table 1): 2 mm of table travel per screw revolution."""
+
+SCREW_RATIO_M_PER_RAD = LEAD_M_PER_REV / (2.0 * math.pi)
+"""r = lead / 2 pi: table metres per screw radian."""
+
+
+@dataclass(frozen=True)
+class LuGreParams:
+    """LuGre friction on the screw (Canudas de Wit et al., IEEE TAC 1995).
+
+    dz/dt = w - sigma0 |w| z / g(w),  g(w) = Tc + (Ts - Tc) exp(-(w/ws)^2),
+    T_fric = sigma0 z + sigma1 dz/dt   (viscous Csd w is kept in the linear part).
+
+    In steady sliding T_fric = g(w) sign(w), i.e. Coulomb friction Tc = Tfmax of
+    Table 1; at nanometre scale the bristle deflection z gives the spring-like,
+    hysteretic pre-sliding behaviour.
+    """
+
+    coulomb_nm: float = 0.046
+    """Tc, Coulomb friction torque = Tfmax of Table 1 [N m]."""
+    static_ratio: float = 1.1
+    """Ts / Tc, stiction over Coulomb; the calibration found it hardly matters."""
+    stribeck_rad_s: float = 3.0
+    """ws, Stribeck velocity on the screw [rad/s] (about 1 mm/s of table speed)."""
+    sigma0_nm_per_rad: float = 10.0
+    """sigma0, bristle (pre-sliding) stiffness [N m/rad]."""
+    sigma1_nms_per_rad: float = 0.085
+    """sigma1, bristle micro-damping [N m s/rad]; about critical damping of J on sigma0."""
+
+
+@dataclass(frozen=True)
+class StageParams:
+    """The two-inertia ballscrew model of paper Fig. 2b with amplifier and sensors."""
+
+    km_nm_per_a: float = 0.172
+    """Km, motor torque constant [N m/A] (Table 1)."""
+    table_mass_kg: float = 3.57
+    """M, table mass [kg] (Table 1)."""
+    inertia_kgm2: float = 1.81e-4
+    """J, inertia of motor, coupling and screw [kg m^2] (Table 1)."""
+    viscous_nms_per_rad: float = 0.00097
+    """Csd, viscous friction on the screw [N m s/rad] (Table 1)."""
+    nut_stiffness_n_per_m: float = 8.3e5
+    """Kn, screw/nut spring [N/m] (Table 1)."""
+    nut_damping_ns_per_m: float = 1700.0
+    """Cn, screw/nut damper [N s/m] (Table 1)."""
+    screw_ratio_m_per_rad: float = SCREW_RATIO_M_PER_RAD
+    """r = lead / 2 pi [m/rad]; 2 mm lead (Table 1)."""
+    friction: LuGreParams = field(default_factory=LuGreParams)
+    """Nonlinear friction on the screw; None-like zero Tc gives a friction-free stage."""
+
+    current_limit_a: float = 6.0
+    """Amplifier current limit [A] (Table 1)."""
+    voltage_limit_v: float = 45.0
+    """Amplifier voltage limit [V] (Table 1)."""
+    back_emf_v_s_per_rad: float = 0.086
+    """Motor back EMF constant [V s/rad] (Table 1)."""
+    winding_resistance_ohm: float = 2.0
+    """Winding resistance [ohm]: our assumption (not in the paper), typical of a
+    0.17 N m/A dc servo motor; the voltage limit then binds above ~3 A at full speed."""
+
+    travel_min_m: float = 0.0
+    travel_max_m: float = 55e-3
+    """Travel range 0-55 mm (Table 1); leaving it is an end-stop fault."""
+
+    sample_period_s: float = 2e-4
+    """T, controller sampling period (5 kHz, Table 1)."""
+    substeps: int = 20
+    """Integration sub-steps per sample for the friction state (see plant.py)."""
+    delay_samples: int = 1
+    """Computation delay: the command answering sample k is applied from k + delay."""
+
+    laser_resolution_m: float = 1.24e-9
+    """Laser interferometer quantisation (Table 1)."""
+    laser_noise_std_m: float = 0.7e-9
+    """Gaussian sensor noise before quantisation; gives ~5 nm peak-to-peak with the
+    motor off over 0.2 s (paper Fig. 16b). Our calibration."""
+    encoder_counts_per_rev: int = 10000
+    """Motor encoder, 2500 lines x4: 0.2 um of table travel per count. Our assumption."""
+
+    def with_friction(self, **changes: float) -> StageParams:
+        """A copy with some LuGre parameters changed."""
+        return replace(self, friction=replace(self.friction, **changes))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+WARM_UP_COULOMB_FACTOR = 0.87
+"""Coulomb friction after warm-up relative to cold. The paper's copy reads "?3%" with a
+digit lost; we take 13%, the smallest two-digit reading (documented in docs/physics.md)."""
+WARM_UP_VISCOUS_FACTOR = 0.76
+"""Viscous friction after warm-up relative to cold: lowered by 24% (paper Section 5)."""
+
+SECTION6_TFMAX_NM = (0.0, 0.023, 0.046, 0.138)
+"""Coulomb friction values of the paper's Section 6, Case 2 [N m]."""
+
+
+def friction_condition(base: StageParams, name: str) -> StageParams:
+    """Stage parameters for a named friction condition.
+
+    Names: "cold" (Table 1), "warm" (after the paper's 40 s warm-up), and
+    "tfmax_<value>" for the Section 6 Case 2 objects (e.g. "tfmax_0.138"), which keep
+    the cold viscous friction and change only Tc.
+    """
+    cold = base
+    if name == "cold":
+        return cold
+    if name == "warm":
+        return replace(
+            cold.with_friction(coulomb_nm=cold.friction.coulomb_nm * WARM_UP_COULOMB_FACTOR),
+            viscous_nms_per_rad=cold.viscous_nms_per_rad * WARM_UP_VISCOUS_FACTOR,
+        )
+    if name.startswith("tfmax_"):
+        try:
+            tc = float(name.removeprefix("tfmax_"))
+        except ValueError:
+            raise ValueError(f"friction condition {name!r}: Tfmax is not a number") from None
+        if not (math.isfinite(tc) and 0.0 <= tc <= 1.0):
+            raise ValueError(f"friction condition {name!r}: Tfmax must be in [0, 1] N m")
+        return cold.with_friction(coulomb_nm=tc)
+    raise ValueError(
+        f"unknown friction condition {name!r}; expected 'cold', 'warm' or 'tfmax_<N m>'"
+    )
