@@ -80,8 +80,10 @@ class StageParams:
 
     sample_period_s: float = 2e-4
     """T, controller sampling period (5 kHz, Table 1)."""
-    substeps: int = 20
-    """Integration sub-steps per sample for the friction state (see plant.py)."""
+    substeps: int = 30
+    """Integration sub-steps per sample (dynamics.py). The scheme is second order: against
+    a converged Radau reference a 0.3 s, 2 A open-loop run is off by 0.44/0.11/0.028 nm
+    at 10/20/40 sub-steps; 30 keeps it near 0.05 nm."""
     delay_samples: int = 1
     """Computation delay: the command answering sample k is applied from k + delay."""
 

@@ -12,7 +12,8 @@ _NOISE_BLOCK = 4096  # noise drawn in blocks: one Generator call per 4096 sample
 class Laser:
     """Table position as the laser reads it: true position plus Gaussian noise, quantised.
 
-    Quantisation rounds to the nearest count of `resolution_m` (1.24 nm, Table 1).
+    Quantisation rounds to the nearest count of `resolution_m` (1.24 nm, Table 1); a
+    resolution of 0 turns quantisation off (count is then 0), for integrator checks.
     """
 
     def __init__(self, resolution_m: float, noise_std_m: float, seed: int) -> None:
@@ -29,6 +30,8 @@ class Laser:
             self._i = 0
         noisy = x_true_m + self._block[self._i]
         self._i += 1
+        if self.resolution_m <= 0.0:
+            return noisy, 0
         count = round(noisy / self.resolution_m)
         return count * self.resolution_m, count
 
