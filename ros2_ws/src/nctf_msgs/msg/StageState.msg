@@ -1,0 +1,18 @@
+# One sample of the stage as a real drive and its sensors would report it.
+# Published by ballscrew_sim once per controller sample (T = 0.2 ms, 5 kHz).
+# SI units: m, A. In lockstep the controller answers with a CurrentCommand carrying the
+# same sample_index.
+
+std_msgs/Header header        # stamp: sim time of sample k (s); frame_id: "" (unused)
+uint64 sample_index           # k: samples since the last reset (0 at reset)
+
+float64 position_m            # laser interferometer reading of the table (m): true position
+                              # plus sensor noise, quantised to the laser resolution
+                              # (1.24 nm on the paper's stage)
+int64 encoder_count           # motor encoder count since reset (counts); the counts per
+                              # revolution are a simulator parameter
+float64 current_a             # motor current actually applied over the sample that ends
+                              # at this stamp (A), after the amplifier limits
+bool amplifier_saturated      # true when the amplifier limited the command in that sample
+                              # (6 A current or 45 V voltage limit)
+bool travel_limit_active      # true when the table is at a travel limit (55 mm range)

@@ -1,0 +1,28 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>nctf_msgs</name>
+  <version>0.1.0</version>
+  <description>
+    Interfaces of the emulated ultra-precision ballscrew stage and its NCTF controller
+    (Maeda and Sato, Precision Engineering 2008): stage state and ground truth, current
+    commands, controller state, references, and the tuner's experiments as services.
+    SI units throughout unless a field name says otherwise.
+  </description>
+  <maintainer email="maintainers@nctf-stage.dev">NCTF stage maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <buildtool_depend>ament_cmake</buildtool_depend>
+  <buildtool_depend>rosidl_default_generators</buildtool_depend>
+
+  <depend>builtin_interfaces</depend>
+  <depend>std_msgs</depend>
+
+  <exec_depend>rosidl_default_runtime</exec_depend>
+
+  <member_of_group>rosidl_interface_packages</member_of_group>
+
+  <export>
+    <build_type>ament_cmake</build_type>
+  </export>
+</package>
