@@ -1,0 +1,37 @@
+"""ROS 2 node of the NCTF controller.
+
+Skeleton: starts, logs, spins and stops cleanly. The NCTF logic lives in the plain-Python
+core modules of this package; this node will only translate topics, parameters and
+services into calls on them.
+"""
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+NODE_NAME = "nctf_controller"
+
+
+class ControllerNode(Node):
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        self.get_logger().info("nctf_controller started (skeleton: no topics yet)")
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ControllerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass  # SIGINT / SIGTERM: a normal way to stop
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

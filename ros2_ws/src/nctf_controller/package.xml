@@ -1,0 +1,28 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>nctf_controller</name>
+  <version>0.1.0</version>
+  <description>
+    NCTF (nominal characteristic trajectory following) control of a ballscrew stage after
+    Maeda and Sato, Precision Engineering 2008: NCT construction, PI compensator with
+    conditionally-freeze antiwindup, design rules, a PID baseline, the controller node
+    and the tuner node that runs the design experiments as services.
+  </description>
+  <maintainer email="maintainers@nctf-stage.dev">NCTF stage maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <depend>rclpy</depend>
+  <depend>nctf_msgs</depend>
+  <depend>rosgraph_msgs</depend>
+  <depend>std_msgs</depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
