@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from nctf_controller import design
 from nctf_controller.design import (
     closed_loop_matrix,

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-
 from nctf_controller.nct import Nct, build_nct, isotonic_increasing
 
 T = 2e-4
