@@ -67,7 +67,7 @@ if stamp_ok deps "$deps_key"; then
   say "dependencies up to date"
 else
   say "installing pinned dependencies (pip)"
-  pip_args=(install --disable-pip-version-check --no-input)
+  pip_args=(install --quiet --disable-pip-version-check --no-input)
   if [ -n "$ROS_SETUP" ]; then
     # Keep the distro's numpy: its message modules are compiled against it.
     grep -v -E '^numpy==' "$REPO/scripts/requirements.txt" > "$VENV/requirements-distro.txt"
