@@ -55,7 +55,8 @@ def main() -> None:
     bench_plant(0.1, 30)  # compile
     print(f"{'what':<34}{'substeps':>9}{'samples/s':>12}{'x real time':>13}")
     for sub in (30, 60):
-        for name, fn in (("plant (sample + step)", bench_plant), ("compiled kernel only", bench_kernel)):
+        for name, fn in (("plant (sample + step)", bench_plant),
+                         ("compiled kernel only", bench_kernel)):
             rate = fn(args.seconds, sub)
             print(f"{name:<34}{sub:>9}{rate:>12.0f}{rate / 5000:>13.1f}")
 

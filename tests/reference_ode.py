@@ -7,9 +7,8 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from scipy.integrate import solve_ivp
-
 from ballscrew_sim.params import StageParams
+from scipy.integrate import solve_ivp
 
 
 def rhs_factory(p: StageParams, current: Callable[[], float]):

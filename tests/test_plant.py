@@ -6,10 +6,9 @@ import dataclasses
 
 import numpy as np
 import pytest
-from reference_ode import simulate
-
 from ballscrew_sim.params import StageParams, friction_condition
 from ballscrew_sim.plant import FAULT_END_STOP_HIGH, FAULT_END_STOP_LOW, BallscrewPlant
+from reference_ode import simulate
 
 T = 2e-4
 EXACT_SENSOR = dict(laser_noise_std_m=0.0, laser_resolution_m=0.0, delay_samples=0)
@@ -80,9 +79,8 @@ def test_deceleration_phase_plot_circles_near_origin():
 
 
 def test_linear_model_without_friction_goes_unstable_far_below_paper_kpu():
-    from nctf_controller.design import linear_kpu
-
     from ballscrew_sim.dynamics import current_to_position_model
+    from nctf_controller.design import linear_kpu
 
     A, B, C = current_to_position_model(StageParams())
     kpu_delay = linear_kpu(A, B, C, T, 505.0, 1) / 1e3  # A s/mm

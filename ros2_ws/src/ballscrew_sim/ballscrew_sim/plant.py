@@ -115,7 +115,8 @@ class BallscrewPlant:
             cold.with_friction(
                 coulomb_nm=cold.friction.coulomb_nm * (1.0 - w * (1.0 - WARM_UP_COULOMB_FACTOR))
             ),
-            viscous_nms_per_rad=cold.viscous_nms_per_rad * (1.0 - w * (1.0 - WARM_UP_VISCOUS_FACTOR)),
+            viscous_nms_per_rad=cold.viscous_nms_per_rad
+            * (1.0 - w * (1.0 - WARM_UP_VISCOUS_FACTOR)),
         )
         self.params = p
         A, B = linear_matrices(p)
@@ -199,9 +200,9 @@ class BallscrewPlant:
     def _check_limits(self) -> None:
         p = self.params
         x = float(self.state[2])
-        if p.travel_min_m <= x <= p.travel_max_m and math.isfinite(self.z):
-            if math.isfinite(self.state[0] + self.state[1] + self.state[3]):
-                return
+        if (p.travel_min_m <= x <= p.travel_max_m and math.isfinite(self.z)
+                and math.isfinite(self.state[0] + self.state[1] + self.state[3])):
+            return
         if not (math.isfinite(x) and math.isfinite(self.z)) or not np.all(np.isfinite(self.state)):
             x_stop = min(max(x, p.travel_min_m), p.travel_max_m) if math.isfinite(x) else 0.0
             self._stop_at(FAULT_NUMERICAL, x_stop)

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import savgol_filter
 
-from .design import Compensator, k_from_open_loop, pi_gains
+from .design import Compensator, pi_gains
 from .metrics import StaircaseResult, StepMetrics, staircase_resolution, step_metrics
 from .nct import Nct, NctBuild, build_nct
 from .stage import ControlSetup, RunRecord, Stage, samples
@@ -326,7 +326,9 @@ def staircase_test(
     x0 = stage.position_m()
     n_settle, n_dwell = samples(settle_s, T), samples(dwell_s, T)
     levels = x0 + step_m * np.arange(n_steps + 1)
-    ref = np.concatenate([np.full(n_settle, levels[0])] + [np.full(n_dwell, lv) for lv in levels[1:]])
+    ref = np.concatenate(
+        [np.full(n_settle, levels[0])] + [np.full(n_dwell, lv) for lv in levels[1:]]
+    )
     rec = stage.run(setup, ref)
     if rec.fault:
         raise RuntimeError(f"staircase ended in a stage fault: {rec.fault}")

@@ -1,0 +1,227 @@
+"""The paper's whole design procedure and evaluation, as one function over a Stage.
+
+open loop -> NCT, alpha, K (Section 3.2) -> KPu by the P-only test -> zeta_prac (Eq. 4)
+-> compensators A, B, C at the margin of safety (Fig. 10) -> Fig. 9 stability-limit
+check -> Fig. 11 10 nm steps -> Fig. 13 antiwindup comparison -> Fig. 15 step series
+-> Fig. 16 5 nm staircases cold and after warm-up.
+
+The tuner node's full-tuning service, the offline paper script and the tests all call
+`run_procedure`; `tuning_summary` and `paper_table` turn its results into plain data.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import experiments as ex
+from .design import (
+    Compensator,
+    design_compensators,
+    linear_zeta_limit,
+    macro_model,
+    zeta_prac,
+)
+from .stage import Stage
+
+PAPER = {
+    "alpha_1_s": 505.0,
+    "K_mm_per_As": 32.3,
+    "KPu_As_per_mm": 2.4,
+    "overshoot_no_aw_percent": 9.3,
+    "overshoot_aw_percent_max": 0.01,
+    "accuracy_nm": 10.0,
+    "resolution_nm": 5.0,
+    "fig9_gap_percent": 16.0,
+}
+"""The paper's numbers (Sections 3-6); the Fig. 9 gap is Case 2's 16% for Tfmax 0.046."""
+
+
+@dataclass(frozen=True)
+class ProcedureConfig:
+    """What the procedure runs. SI units; defaults are the paper's experiments."""
+
+    open_loop_current_a: float = 6.0
+    open_loop_duration_s: float = 0.2
+    open_loop_record_s: float = 1.5
+    kpu_step_m: float = 1e-6
+    fig9_omega_n_T: tuple[float, ...] = (0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4)
+    compensators_omega_n_T: tuple[float, float, float] = (0.02, 0.1, 0.3)
+    margin: float = 0.6
+    resolution_step_m: float = 10e-9
+    antiwindup_step_m: float = 20e-3
+    step_heights_m: tuple[float, ...] = (100e-9, 1e-6, 10e-6, 100e-6, 1e-3, 10e-3, 20e-3)
+    staircase_step_m: float = 5e-9
+    staircase_steps: int = 6
+    staircase_dwell_s: float = 0.2
+    warm_up_duration_s: float = 40.0
+    start_m: float = 5e-3
+    band_m: float = 10e-9
+
+    def quick(self) -> ProcedureConfig:
+        """The same pipeline with a reduced step series and Fig. 9 grid (for tests)."""
+        from dataclasses import replace
+
+        return replace(
+            self,
+            fig9_omega_n_T=(0.02, 0.05, 0.1, 0.2, 0.3),
+            step_heights_m=(100e-9, 10e-6, 1e-3, 20e-3),
+            warm_up_duration_s=10.0,
+        )
+
+
+def step_duration_s(height_m: float) -> float:
+    """Record length for a step: 0.4 s plus 50 ms per mm (20 mm settles in ~0.6 s)."""
+    return 0.4 + 50.0 * abs(height_m)
+
+
+@dataclass
+class ProcedureResults:
+    config: ProcedureConfig
+    open_loop: ex.OpenLoopResult
+    ultimate: ex.UltimateGainResult
+    compensators: list[Compensator]
+    fig9: list[ex.StabilityLimitPoint]
+    fig9_zeta_prac: list[float]
+    fig9_linear: list[float]
+    fig11: dict[str, ex.StepResult]
+    fig13: dict[str, ex.StepResult]
+    fig15: dict[float, ex.StepResult]
+    fig16_cold: ex.StaircaseRun
+    fig16_warm: ex.StaircaseRun
+    warmth_after_warm_up: float | None = None
+    log: list[str] = field(default_factory=list)
+
+
+def run_procedure(
+    stage: Stage, cfg: ProcedureConfig = ProcedureConfig(), progress: ex.Progress = ex._quiet
+) -> ProcedureResults:
+    T = stage.sample_period_s
+    progress("open-loop experiment", 0.0)
+    ol = ex.open_loop_experiment(
+        stage, cfg.open_loop_current_a, cfg.open_loop_duration_s, cfg.open_loop_record_s,
+        start_m=cfg.start_m,
+    )
+    nct, alpha, K = ol.nct, ol.alpha, ol.K
+    progress(f"alpha {alpha:.0f} 1/s, K {K * 1e3:.1f} mm/(A s); ultimate-gain search", 0.05)
+    ug = ex.ultimate_gain_search(stage, nct, step_m=cfg.kpu_step_m, start_m=cfg.start_m)
+    progress(f"KPu {ug.kpu / 1e3:.3f} A s/mm; Fig. 9 stability limits", 0.1)
+    zp, lin, fig9 = [], [], []
+    Am, Bm, Cm = macro_model(alpha, K)
+    for wt in cfg.fig9_omega_n_T:
+        z = zeta_prac(wt / T, ug.kpu, alpha, K)
+        zp.append(z)
+        lin.append(linear_zeta_limit(Am, Bm, Cm, T, alpha, K, wt, 1))
+        fig9.append(ex.stability_limit_search(stage, nct, K, wt, 0.5 * z, 5.0 * z,
+                                              start_m=cfg.start_m))
+    comps = design_compensators(ug.kpu, alpha, K, T, cfg.compensators_omega_n_T, cfg.margin)
+    progress("Fig. 11 10 nm steps with A, B, C", 0.3)
+    fig11 = {
+        c.name: ex.step_test(stage, ex.nctf_setup(c, nct), cfg.resolution_step_m, 0.3,
+                             start_m=cfg.start_m, band_m=cfg.band_m)
+        for c in comps
+    }
+    C = comps[-1]
+    progress("Fig. 13 antiwindup on/off, 20 mm", 0.4)
+    fig13 = {
+        name: ex.step_test(stage, ex.nctf_setup(C, nct, aw), cfg.antiwindup_step_m,
+                           step_duration_s(cfg.antiwindup_step_m) + 0.6, start_m=cfg.start_m,
+                           band_m=cfg.band_m)
+        for name, aw in (("without", False), ("with", True))
+    }
+    fig15 = {}
+    for i, h in enumerate(cfg.step_heights_m):
+        progress(f"Fig. 15 step {h * 1e3:g} mm", 0.5 + 0.2 * i / len(cfg.step_heights_m))
+        fig15[h] = ex.step_test(stage, ex.nctf_setup(C, nct), h, step_duration_s(h),
+                                start_m=cfg.start_m, band_m=cfg.band_m)
+    progress("Fig. 16 5 nm staircase, cold", 0.7)
+    stair = dict(step_m=cfg.staircase_step_m, n_steps=cfg.staircase_steps,
+                 dwell_s=cfg.staircase_dwell_s, start_m=cfg.start_m)
+    cold = ex.staircase_test(stage, ex.nctf_setup(C, nct), **stair)
+    progress(f"warm-up {cfg.warm_up_duration_s:.0f} s", 0.75)
+    ex.warm_up_run(stage, ex.nctf_setup(C, nct), duration_s=cfg.warm_up_duration_s)
+    warmth = getattr(getattr(stage, "plant", None), "warmth", None)
+    progress("Fig. 16 5 nm staircase, warm", 0.95)
+    warm = ex.staircase_test(stage, ex.nctf_setup(C, nct), **stair)
+    progress("done", 1.0)
+    return ProcedureResults(cfg, ol, ug, comps, fig9, zp, lin, fig11, fig13, fig15, cold,
+                            warm, warmth)
+
+
+# -- summaries ---------------------------------------------------------------------------
+def fig9_mean_gap(res: ProcedureResults) -> float:
+    """Mean relative gap |zeta_limit - zeta_prac| / zeta_prac over the Fig. 9 points."""
+    gaps = [abs(p.zeta_limit - z) / z for p, z in zip(res.fig9, res.fig9_zeta_prac, strict=True)
+            if math.isfinite(p.zeta_limit)]
+    return float(np.mean(gaps)) if gaps else math.nan
+
+
+@dataclass(frozen=True)
+class TableRow:
+    quantity: str
+    paper: str
+    emulation: str
+    meets: bool
+    claim: str
+
+
+def paper_table(res: ProcedureResults) -> list[TableRow]:
+    """Paper versus emulation, each row with the claim it checks."""
+    rows: list[TableRow] = []
+    alpha, K, kpu = res.open_loop.alpha, res.open_loop.K * 1e3, res.ultimate.kpu / 1e3
+
+    def within(v: float, ref: float, tol: float) -> bool:
+        return abs(v - ref) <= tol * ref
+
+    rows.append(TableRow("alpha [1/s]", "505", f"{alpha:.0f}", within(alpha, 505, 0.25),
+                         "within 25%"))
+    rows.append(TableRow("K [mm/(A s)]", "32.3", f"{K:.1f}", within(K, 32.3, 0.25),
+                         "within 25%"))
+    rows.append(TableRow("KPu [A s/mm] (1 um step)", "2.4", f"{kpu:.2f}",
+                         within(kpu, 2.4, 0.25), "within 25%"))
+    gap = fig9_mean_gap(res)
+    above = all(p.zeta_limit > (lin if math.isfinite(lin) else 0.0)
+                for p, lin in zip(res.fig9, res.fig9_linear, strict=True))
+    rows.append(TableRow("Fig. 9 mean gap NCTF limit vs zeta_prac", "16% (Case 2)",
+                         f"{gap * 100:.0f}%", gap <= 0.2 and above,
+                         "<= 20% and above the linear limit"))
+    rises = [res.fig11[c.name].metrics.rise_time_s or math.inf for c in res.compensators]
+    rows.append(TableRow("Fig. 11 10 nm step rise time A/B/C [ms]", "improves A->C",
+                         "/".join(f"{r * 1e3:.1f}" for r in rises),
+                         rises[0] > rises[1] > rises[2], "decreasing A->C"))
+    no_aw, aw = res.fig13["without"].metrics, res.fig13["with"].metrics
+    rows.append(TableRow("Fig. 13 overshoot without antiwindup", "9.3%",
+                         f"{no_aw.overshoot * 100:.2f}%", no_aw.overshoot > 0.02,
+                         "several percent"))
+    rows.append(TableRow("Fig. 13 overshoot with antiwindup", "< 0.01%",
+                         f"{aw.overshoot * 100:.4f}%", aw.overshoot < 1e-4, "< 0.01%"))
+    for h, r in res.fig15.items():
+        m = r.metrics
+        ok = m.settling_time_s is not None and abs(m.steady_state_error_m) < 10e-9
+        rows.append(TableRow(f"Fig. 15 step {_height(h)}: |steady error| [nm]", "< 10",
+                             f"{abs(m.steady_state_error_m) * 1e9:.1f} (settled "
+                             f"{_ms(m.settling_time_s)})", ok, "settles within +/-10 nm"))
+    for name, sc in (("cold", res.fig16_cold), ("warm", res.fig16_warm)):
+        rr = sc.resolution
+        rows.append(TableRow(f"Fig. 16 5 nm staircase, {name}", "resolved",
+                             f"{sum(rr.resolved)}/{len(rr.resolved)} steps",
+                             all(rr.resolved), "every 5 nm step resolved"))
+    return rows
+
+
+def _height(h: float) -> str:
+    return f"{h * 1e9:g} nm" if h < 1e-6 else (f"{h * 1e6:g} um" if h < 1e-3 else f"{h * 1e3:g} mm")
+
+
+def _ms(t: float | None) -> str:
+    return "never" if t is None else f"in {t * 1e3:.0f} ms"
+
+
+def format_table(rows: list[TableRow]) -> str:
+    """The table as Markdown."""
+    out = ["| quantity | paper | emulation | claim | meets |", "| --- | --- | --- | --- | --- |"]
+    out += [f"| {r.quantity} | {r.paper} | {r.emulation} | {r.claim} | "
+            f"{'yes' if r.meets else 'NO'} |" for r in rows]
+    return "\n".join(out)

@@ -1,0 +1,68 @@
+"""Issue 4: the paper's design procedure on the calibrated plant, in-process.
+
+One full run of nctf_controller.procedure (about 10 s here) feeds every test; each test
+checks one of the paper's claims against the tolerance the issue sets.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from ballscrew_sim.plant import BallscrewPlant
+from nctf_controller.procedure import ProcedureConfig, fig9_mean_gap, run_procedure
+from nctf_controller.stage import InProcessStage
+
+
+@pytest.fixture(scope="module")
+def res():
+    return run_procedure(InProcessStage(BallscrewPlant(seed=1)), ProcedureConfig())
+
+
+def test_open_loop_identifies_alpha_and_K_near_paper(res):
+    assert res.open_loop.alpha == pytest.approx(505.0, rel=0.25)
+    assert pytest.approx(32.3, rel=0.25) == res.open_loop.K * 1e3
+
+
+def test_ultimate_gain_search_finds_paper_kpu_with_1um_step(res):
+    assert res.ultimate.kpu / 1e3 == pytest.approx(2.4, rel=0.25)
+    # bracketed: a stable gain within the search tolerance below it
+    assert res.ultimate.kp_stable < res.ultimate.kpu <= 1.02 * res.ultimate.kp_stable + 1e-9
+
+
+def test_fig9_nctf_limits_lie_near_zeta_prac_and_above_linear_limit(res):
+    assert len(res.fig9) >= 5
+    assert fig9_mean_gap(res) <= 0.20
+    for p, lin in zip(res.fig9, res.fig9_linear, strict=True):
+        assert math.isfinite(p.zeta_limit)
+        if math.isfinite(lin):
+            assert p.zeta_limit > 2.0 * lin
+
+
+def test_fig11_10nm_step_resolution_improves_from_A_to_C(res):
+    m = [res.fig11[n].metrics for n in "ABC"]
+    assert [c.omega_n_T for c in res.compensators] == sorted(c.omega_n_T for c in res.compensators)
+    assert m[0].rise_time_s > m[1].rise_time_s > m[2].rise_time_s
+    assert abs(m[2].steady_state_error_m) <= abs(m[0].steady_state_error_m)
+
+
+def test_fig13_antiwindup_removes_the_overshoot_of_a_20mm_step(res):
+    no_aw, aw = res.fig13["without"].metrics, res.fig13["with"].metrics
+    assert no_aw.overshoot > 0.02  # "several percent" (paper 9.3%)
+    assert aw.overshoot < 1e-4  # paper: under 0.01%
+    assert res.fig13["with"].record.frozen.any()
+    assert not res.fig13["without"].record.frozen.any()
+
+
+@pytest.mark.parametrize("height", ProcedureConfig().step_heights_m)
+def test_fig15_every_step_height_settles_within_10nm(res, height):
+    m = res.fig15[height].metrics
+    assert m.settling_time_s is not None
+    assert abs(m.steady_state_error_m) < 10e-9
+    assert m.steady_state_ptp_m < 10e-9
+
+
+def test_fig16_5nm_staircase_resolved_cold_and_warm_with_the_same_controller(res):
+    assert all(res.fig16_cold.resolution.resolved)
+    assert all(res.fig16_warm.resolution.resolved)
+    assert res.warmth_after_warm_up > 0.9
