@@ -291,12 +291,16 @@ def closed_loop_matrix(
     """
     A, B, C = _check_plant(A, B, C)
     T = _positive("T", T)
+    Ad, Bd = _zoh(A, B, T)
+    return _closed_loop(Ad, Bd, C, T, kp, ki, alpha, _check_delay(delay_samples))
+
+
+def _closed_loop(Ad, Bd, C, T, kp, ki, alpha, d) -> np.ndarray:
+    """``closed_loop_matrix`` from the already discretised plant (Ad, Bd)."""
     kp = _nonnegative("kp", kp)
     ki = _nonnegative("ki", ki)
     alpha = _nonnegative("alpha", alpha)
-    d = _check_delay(delay_samples)
-    Ad, Bd = _zoh(A, B, T)
-    n = A.shape[0]
+    n = Ad.shape[0]
     has_i = ki != 0.0
     iy = n
     ii = n + 1
@@ -337,8 +341,9 @@ def closed_loop_spectral_radius(
     return float(np.max(np.abs(np.linalg.eigvals(Acl))))
 
 
-def _stable(A, B, C, T, kp, ki, alpha, d) -> bool:
-    return closed_loop_spectral_radius(A, B, C, T, kp, ki, alpha, d) < 1.0
+def _stable(Ad, Bd, C, T, kp, ki, alpha, d) -> bool:
+    rho = np.max(np.abs(np.linalg.eigvals(_closed_loop(Ad, Bd, C, T, kp, ki, alpha, d))))
+    return bool(rho < 1.0)
 
 
 def _first_boundary(stable_at, grid: np.ndarray, rtol: float) -> float:
@@ -396,9 +401,11 @@ def linear_kpu(
     """
     A, B, C = _check_plant(A, B, C)
     d = _check_delay(delay_samples)
+    T = _positive("T", T)
+    Ad, Bd = _zoh(A, B, T)
     lo, hi = (_positive("kp_range", k) for k in kp_range)
     grid = np.geomspace(lo, hi, int(40 * math.log10(hi / lo)) + 2)
-    return _first_boundary(lambda kp: _stable(A, B, C, T, kp, 0.0, alpha, d), grid, rtol)
+    return _first_boundary(lambda kp: _stable(Ad, Bd, C, T, kp, 0.0, alpha, d), grid, rtol)
 
 
 def linear_zeta_limit(
@@ -435,11 +442,12 @@ def linear_zeta_limit(
     A, B, C = _check_plant(A, B, C)
     d = _check_delay(delay_samples)
     T = _positive("T", T)
+    Ad, Bd = _zoh(A, B, T)
     omega_n = _positive("omega_n_T", omega_n_T) / T
 
     def stable_at(zeta: float) -> bool:
         kp, ki = pi_gains(zeta, omega_n, alpha, K)
-        return _stable(A, B, C, T, kp, ki, alpha, d)
+        return _stable(Ad, Bd, C, T, kp, ki, alpha, d)
 
     lo, hi = (_positive("zeta_range", z) for z in zeta_range)
     grid = np.geomspace(lo, hi, int(40 * math.log10(hi / lo)) + 2)
