@@ -95,12 +95,65 @@ class StageParams:
     encoder_counts_per_rev: int = 10000
     """Motor encoder, 2500 lines x4: 0.2 um of table travel per count. Our assumption."""
 
+    def validate(self) -> StageParams:
+        """Return self, or raise ValueError naming the first parameter out of range."""
+        for name, value in _flat(self).items():
+            if not math.isfinite(value):
+                raise ValueError(f"{name} = {value!r} is not a finite number")
+            strict = name in _STRICTLY_POSITIVE
+            if value < 0.0 or (value == 0.0 and strict):
+                raise ValueError(f"{name} = {value!r} must be {'>' if strict else '>='} 0")
+        if not self.travel_min_m < self.travel_max_m:
+            raise ValueError("travel_min_m must be below travel_max_m")
+        if not 1 <= self.substeps <= 10000:
+            raise ValueError(f"substeps = {self.substeps} must be in 1..10000")
+        if self.delay_samples not in (0, 1, 2):
+            raise ValueError(f"delay_samples = {self.delay_samples} must be 0, 1 or 2")
+        if self.friction.static_ratio < 1.0:
+            raise ValueError("friction.static_ratio (Ts/Tc) must be >= 1")
+        return self
+
     def with_friction(self, **changes: float) -> StageParams:
         """A copy with some LuGre parameters changed."""
         return replace(self, friction=replace(self.friction, **changes))
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+_STRICTLY_POSITIVE = {
+    "km_nm_per_a", "table_mass_kg", "inertia_kgm2", "nut_stiffness_n_per_m",
+    "screw_ratio_m_per_rad", "current_limit_a", "voltage_limit_v", "winding_resistance_ohm",
+    "sample_period_s", "encoder_counts_per_rev", "friction.stribeck_rad_s",
+}
+
+
+def _flat(p: StageParams) -> dict[str, float]:
+    """Every numeric parameter by its flat name ("friction.sigma0_nm_per_rad", ...)."""
+    out = {k: v for k, v in asdict(p).items() if k != "friction"}
+    out.update({f"friction.{k}": v for k, v in asdict(p.friction).items()})
+    return out
+
+
+def flat_params(p: StageParams) -> dict[str, float]:
+    """Flat name -> value, the names the simulator node declares as ROS parameters."""
+    return _flat(p)
+
+
+def from_flat(values: dict[str, float]) -> StageParams:
+    """StageParams from flat names (missing names keep Table 1 defaults); validated."""
+    base = StageParams()
+    top = {k: v for k, v in values.items() if not k.startswith("friction.")}
+    fr = {k.removeprefix("friction."): v for k, v in values.items() if k.startswith("friction.")}
+    for k in ("substeps", "delay_samples", "encoder_counts_per_rev"):
+        if k in top:
+            if float(top[k]) != int(top[k]):
+                raise ValueError(f"{k} must be an integer")
+            top[k] = int(top[k])
+    unknown = set(top) - set(_flat(base)) | {f"friction.{k}" for k in fr} - set(_flat(base))
+    if unknown:
+        raise ValueError(f"unknown stage parameter(s): {sorted(unknown)}")
+    return replace(base, friction=replace(base.friction, **fr), **top).validate()
 
 
 WARM_UP_COULOMB_FACTOR = 0.87

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from scipy.signal import savgol_filter
@@ -18,6 +18,9 @@ from .design import Compensator, pi_gains
 from .metrics import StaircaseResult, StepMetrics, staircase_resolution, step_metrics
 from .nct import Nct, NctBuild, build_nct
 from .stage import ControlSetup, RunRecord, Stage, samples
+
+WARM_UP_HOLD = 10
+"""Samples the warm-up's sinusoidal reference is held for (2 ms)."""
 
 Progress = Callable[[str, float], None]
 """progress(message, fraction done in [0, 1])."""
@@ -87,6 +90,10 @@ def open_loop_experiment(
         raise RuntimeError(f"open-loop run ended in a stage fault: {rec.fault}")
     v = smoothed_velocity(rec.laser_m, T)
     build = build_nct(rec.t_s, rec.laser_m, v, rec.command_a, join_factor=join_factor)
+    stage.observe("open_loop", {"current_a": current_a, "duration_s": duration_s,
+                                "x0_m": float(x0)},
+                  rec, {"alpha_per_s": build.alpha, "k_m_per_a_s": build.K, "xf_m": build.xf,
+                        "nct": build.nct.to_dict()})
     return OpenLoopResult(build=build, record=rec, velocity_m_s=v)
 
 
@@ -169,6 +176,8 @@ def ultimate_gain_search(
     start_m: float = 10e-3,
     duration_s: float = 0.5,
     rel_tol: float = 0.02,
+    abs_tol: float = 0.0,
+    min_amplitude_m: float = 30e-9,
     progress: Progress = _quiet,
 ) -> UltimateGainResult:
     """Practical stability limit (Section 4): P-only NCTF, raise KP until continuous
@@ -176,7 +185,9 @@ def ultimate_gain_search(
     paper's 2.4 A s/mm is reported with a 1 um step here).
 
     Brackets by raising KP by x1.5 from `kp_start` (which must be stable) up to the
-    mandatory upper bound `kp_max`, then bisects (geometric mean) to `rel_tol`.
+    mandatory upper bound `kp_max`, then bisects (geometric mean) until the bracket is
+    within `rel_tol` (relative) or `abs_tol` [A s/m]. `min_amplitude_m` is the
+    oscillation detector's amplitude threshold.
     """
     if not (0 < kp_start < kp_max and math.isfinite(kp_max)):
         raise ValueError("need 0 < kp_start < kp_max < inf (an upper bound is mandatory)")
@@ -186,10 +197,13 @@ def ultimate_gain_search(
     def unstable(kp: float) -> bool:
         rec = _step_trial(stage, ControlSetup("p_nctf", {"nct": nct, "kp": kp}), start_m,
                           step_m, duration_s)
-        verdict = detect_sustained_oscillation(rec.error_m, stage.sample_period_s)
+        verdict = detect_sustained_oscillation(rec.error_m, stage.sample_period_s,
+                                               min_amplitude_m=min_amplitude_m)
         if rec.fault:
             verdict = OscillationVerdict(True, verdict.amplitude_m, verdict.growth, rec.fault)
         trials.append(GainTrial(kp, verdict))
+        stage.observe("ultimate_gain_trial", {"kp_a_s_per_m": kp, "step_m": step_m,
+                                              "mode": "p_nctf"}, rec, asdict(verdict))
         if verdict.sustained:
             last_bad[:] = [rec]
         progress(f"KP {kp / 1e3:.3f} A s/mm: {verdict.reason}", min(0.9, len(trials) / 14))
@@ -203,7 +217,7 @@ def ultimate_gain_search(
             raise RuntimeError(f"no sustained oscillation up to kp_max = {kp_max} A s/m")
         lo, hi = hi, hi * 1.5
     hi = min(hi, kp_max)
-    while hi / lo - 1.0 > rel_tol:
+    while hi / lo - 1.0 > rel_tol and hi - lo > abs_tol:
         mid = math.sqrt(lo * hi)
         if unstable(mid):
             hi = mid
@@ -233,6 +247,7 @@ def stability_limit_search(
     start_m: float = 10e-3,
     duration_s: float = 0.5,
     rel_tol: float = 0.03,
+    min_amplitude_m: float = 30e-9,
 ) -> StabilityLimitPoint:
     """Fix omega_n*T and raise zeta with the PI NCTF (Eq. 3 gains) until instability."""
     T = stage.sample_period_s
@@ -243,7 +258,11 @@ def stability_limit_search(
         kp, ki = pi_gains(zeta, omega_n, alpha, K)
         setup = ControlSetup("nctf", {"nct": nct, "kp": kp, "ki": ki, "antiwindup": True})
         rec = _step_trial(stage, setup, start_m, step_m, duration_s)
-        return bool(rec.fault) or detect_sustained_oscillation(rec.error_m, T).sustained
+        verdict = detect_sustained_oscillation(rec.error_m, T, min_amplitude_m=min_amplitude_m)
+        stage.observe("stability_trial", {"zeta": zeta, "omega_n_T": omega_n_T,
+                                          "kp_a_s_per_m": kp, "ki_a_per_m": ki,
+                                          "step_m": step_m}, rec, asdict(verdict))
+        return bool(rec.fault) or verdict.sustained
 
     lo = zeta_start
     if unstable(lo):
@@ -295,9 +314,17 @@ def step_test(
     rec = _step_trial(stage, setup, start_m, height_m, duration_s)
     if rec.fault:
         raise RuntimeError(f"step test ended in a stage fault: {rec.fault}")
-    x0 = rec.laser_m[0]
+    x0 = float(rec.laser_m[0])
     m = step_metrics(rec.t_s, rec.laser_m, x0, x0 + height_m, band_m=band_m)
+    stage.observe("step", {"height_m": height_m, "x0_m": x0, "target_m": x0 + height_m,
+                           "band_m": band_m, **_setup_params(setup)}, rec, asdict(m))
     return StepResult(rec, m, height_m)
+
+
+def _setup_params(setup: ControlSetup) -> dict:
+    o = setup.options
+    return {"mode": setup.mode, "kp_a_s_per_m": float(o.get("kp", 0.0)),
+            "ki_a_per_m": float(o.get("ki", 0.0)), "antiwindup": bool(o.get("antiwindup", True))}
 
 
 @dataclass
@@ -335,6 +362,9 @@ def staircase_test(
     step_times = rec.t_s[n_settle + n_dwell * np.arange(n_steps)]
     res = staircase_resolution(rec.t_s, rec.laser_m, step_times, levels[1:],
                                start_level=levels[0])
+    stage.observe("staircase", {"step_m": step_m, "n_steps": n_steps, "dwell_s": dwell_s,
+                                "settle_s": settle_s, "levels_m": levels.tolist(),
+                                **_setup_params(setup)}, rec, asdict(res))
     return StaircaseRun(rec, step_m, step_times, levels, res)
 
 
@@ -353,9 +383,15 @@ def warm_up_run(
     if abs(amplitude_m) > 27e-3:
         raise ValueError("warm-up amplitude beyond the 55 mm travel")
     stage.move_to_rest(centre_m)
-    k = np.arange(n)
+    # The sine is held for WARM_UP_HOLD samples (2 ms): the same reference in-process and
+    # through the graph, where it travels as change points.
+    k = np.arange(n) // WARM_UP_HOLD * WARM_UP_HOLD
     progress(f"warm-up: {duration_s:.0f} s of a {frequency_hz} Hz sine", 0.0)
     rec = stage.run(setup, centre_m + amplitude_m * np.sin(2 * np.pi * frequency_hz * k * T))
+    stage.observe("warm_up", {"amplitude_m": amplitude_m, "frequency_hz": frequency_hz,
+                              "duration_s": duration_s, **_setup_params(setup)}, rec,
+                  {"max_abs_error_m": float(np.max(np.abs(rec.error_m))),
+                   "rms_current_a": float(np.sqrt(np.mean(rec.current_a ** 2)))})
     if rec.fault:
         raise RuntimeError(f"warm-up ended in a stage fault: {rec.fault}")
     progress("warm-up done", 1.0)

@@ -43,9 +43,9 @@ class RunRecord:
     saturated: np.ndarray
     frozen: np.ndarray
     """The antiwindup froze the integrator at sample k."""
-    x_true_m: np.ndarray
-    v_true_m_s: np.ndarray
     fault: str = ""
+    start_index: int = 0
+    """Stage sample index of the run's first sample (0 in-process)."""
 
     @property
     def error_m(self) -> np.ndarray:
@@ -68,6 +68,9 @@ class Stage(Protocol):
 
     def run(self, setup: ControlSetup, reference_m: np.ndarray) -> RunRecord:
         """Run the controller in `setup` for len(reference_m) samples."""
+
+    def observe(self, kind: str, params: dict, record: RunRecord, result: dict) -> None:
+        """Told what each run was and what it gave (the ROS stage marks it in the bag)."""
 
 
 class InProcessStage:
@@ -97,33 +100,27 @@ class InProcessStage:
         self.plant = self._make_plant(condition)
         self.plant.reset(x)
 
+    def observe(self, kind: str, params: dict, record: RunRecord, result: dict) -> None:
+        return None
+
     def run(self, setup: ControlSetup, reference_m: np.ndarray) -> RunRecord:
+        from .runs import Run, RunSpec, change_points
+
         ref = np.asarray(reference_m, dtype=float)
         if ref.ndim != 1 or ref.size == 0 or not np.all(np.isfinite(ref)):
             raise ValueError("reference must be a non-empty 1-D array of finite positions")
-        n = ref.size
+        spec = RunSpec("in-process", setup, *change_points(ref), ref.size).validate()
         plant, core = self.plant, self.core
         core.configure(**setup.kwargs())
-        first = plant.sample()
-        core.reset(first.laser_m)
-        cols = np.empty((8, n))
-        sat = np.zeros(n, dtype=bool)
-        frozen = np.zeros(n, dtype=bool)
-        fault = ""
-        for k in range(n):
+        core.reset(plant.sample().laser_m)
+        run = Run(spec, plant.index)
+        while not run.done:
             s = plant.sample()
-            u = core.step(s.laser_m, ref[k])
-            cols[:, k] = (s.time_s, s.laser_m, ref[k], u, s.current_a, s.x_m, s.v_m_s, 0.0)
-            sat[k] = s.saturated
-            frozen[k] = core.state().frozen
-            if s.fault:
-                fault = s.fault
+            r = run.reference()
+            u = core.step(s.laser_m, r)
+            run.record(s.laser_m, r, u, s.current_a, s.saturated, core.state().frozen, s.fault)
             plant.step(u)
-        return RunRecord(
-            t_s=cols[0] - cols[0, 0], laser_m=cols[1], reference_m=cols[2], command_a=cols[3],
-            current_a=cols[4], saturated=sat, frozen=frozen, x_true_m=cols[5],
-            v_true_m_s=cols[6], fault=fault,
-        )
+        return run.to_record(self.sample_period_s)
 
 
 def samples(duration_s: float, sample_period_s: float) -> int:

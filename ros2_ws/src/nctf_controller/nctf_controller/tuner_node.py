@@ -1,32 +1,439 @@
-"""ROS 2 node of the NCTF tuner (runs the design experiments as services).
+"""ROS 2 node of the tuner: the paper's experiments as services, through the graph only.
 
-Skeleton: starts, logs, spins and stops cleanly. The NCTF logic lives in the plain-Python
-core modules of this package; this node will only translate topics, parameters and
-services into calls on them.
+Every experiment function of nctf_controller.experiments / procedure runs here on a
+RosStage (topics and services a real stage offers), in the service's executor thread;
+the other callbacks (client responses, other services) run on the remaining threads of a
+MultiThreadedExecutor, so a long experiment never blocks the node. One experiment at a
+time: a second request is refused with the name of the one running. Every result is
+returned, saved as YAML under `results_dir`, logged, and marked in the bag.
 """
 
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from nctf_msgs.msg import Progress
+from nctf_msgs.srv import (
+    CheckStabilityLimit,
+    DesignCompensators,
+    FindUltimateGain,
+    LoadNct,
+    RunFullTuning,
+    RunOpenLoop,
+    RunResolutionTest,
+    RunStep,
+    RunWarmUp,
+    SetControllerMode,
+    StartRecording,
+    StopRecording,
+)
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
-NODE_NAME = "tuner"
+from . import experiments as ex
+from .design import Compensator, design_compensators, zeta_prac
+from .nct import Nct
+from .procedure import ProcedureConfig, paper_table, run_procedure, step_duration_s
+from .ros_stage import RosStage, StageError, to_yaml
+from .stage import ControlSetup
+
+NODE_NAME = "nctf_tuner"
+T = 2e-4
+PARAMS = {
+    "results_dir": ("nctf_results", "where every experiment's result is saved as YAML"),
+    "record": (False, "start/stop the recorder around each experiment"),
+    "bag_dir": ("bags", "folder for the bags the tuner records"),
+    "travel_min_m": (0.0, "lower travel limit that targets must respect (m)"),
+    "travel_max_m": (55e-3, "upper travel limit that targets must respect (m)"),
+    "start_position_m": (5e-3, "where experiments start from rest (m)"),
+}
+
+
+def _finite(name: str, v: float, lo: float = -math.inf, hi: float = math.inf) -> float:
+    v = float(v)
+    if not math.isfinite(v) or not lo <= v <= hi:
+        raise ValueError(f"{name} = {v!r} must be a finite number in [{lo}, {hi}]")
+    return v
+
+
+def _or_default(v: float, default: float) -> float:
+    return default if v == 0.0 else v
 
 
 class TunerNode(Node):
+    """Services around experiments.py; state: the last NCT, KPu and compensators."""
+
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        self.get_logger().info("tuner started (skeleton: no topics yet)")
+        for name, (default, desc) in PARAMS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=desc))
+        self._client_group = ReentrantCallbackGroup()
+        self.stage = RosStage(self, self._client_group)
+        self.pub_progress = self.create_publisher(Progress, "tuner/progress", 10)
+        self._set_mode = self.create_client(SetControllerMode, "controller/set_mode",
+                                            callback_group=self._client_group)
+        self._load_nct = self.create_client(LoadNct, "controller/load_nct",
+                                            callback_group=self._client_group)
+        self._rec_start = self.create_client(StartRecording, "recorder/start",
+                                             callback_group=self._client_group)
+        self._rec_stop = self.create_client(StopRecording, "recorder/stop",
+                                            callback_group=self._client_group)
+        self._busy = threading.Lock()
+        self._running = ""
+        self.open_loop: ex.OpenLoopResult | None = None
+        self.kpu: float | None = None
+        self.compensators: list[Compensator] = []
+        services = self._service_table()
+        group = ReentrantCallbackGroup()  # refusals of a second request are answered at once
+        for name, (srv, fn) in services.items():
+            self.create_service(srv, f"tuner/{name}", self._wrap(name, fn), callback_group=group)
+        self.get_logger().info(f"nctf_tuner up: services {', '.join(services)}")
+
+    def _service_table(self) -> dict[str, tuple[type, Callable]]:
+        return {
+            "run_open_loop": (RunOpenLoop, self.run_open_loop),
+            "find_ultimate_gain": (FindUltimateGain, self.find_ultimate_gain),
+            "design_compensators": (DesignCompensators, self.design),
+            "check_stability_limit": (CheckStabilityLimit, self.check_stability_limit),
+            "run_step": (RunStep, self.run_step),
+            "run_resolution_test": (RunResolutionTest, self.run_resolution_test),
+            "run_warm_up": (RunWarmUp, self.run_warm_up),
+            "run_full_tuning": (RunFullTuning, self.run_full_tuning),
+        }
+
+    # -- common wrapper: one at a time, errors as data, saved, logged, recorded ---------
+    def _wrap(self, name: str, fn: Callable):
+        def handler(req, res):
+            if not self._busy.acquire(blocking=False):
+                res.success, res.message = False, f"busy: {self._running} is running"
+                return res
+            self._running = name
+            t0 = time.monotonic()
+            bag = ""
+            try:
+                bag = self._record_start(name)
+                self.stage.group = name
+                result = fn(req, res)
+                res.success = True
+                res.message = (f"{name} done in {time.monotonic() - t0:.1f} s"
+                               + (f"; {res.message}" if res.message else ""))
+                if hasattr(res, "result_file"):
+                    res.result_file = self._save(name, result)
+                self.get_logger().info(f"{res.message}\n{to_yaml(result)}")
+            except (ValueError, StageError, RuntimeError) as exc:
+                res.success, res.message = False, f"{name} refused or failed: {exc}"
+                self.get_logger().error(res.message)
+                self._make_safe()
+            finally:
+                self._record_stop(bag)
+                self._progress(name, res.message, 1.0)
+                self._running = ""
+                self._busy.release()
+            return res
+
+        return handler
+
+    def _save(self, name: str, result: dict) -> str:
+        out = Path(self.get_parameter("results_dir").value)
+        out.mkdir(parents=True, exist_ok=True)
+        path = out / f"{time.strftime('%Y%m%d-%H%M%S')}-{name}.yaml"
+        path.write_text(to_yaml(result))
+        return str(path.resolve())
+
+    def _progress(self, experiment: str, message: str, fraction: float) -> None:
+        m = Progress(experiment=experiment, message=message, fraction=float(fraction))
+        m.header.stamp = self.get_clock().now().to_msg()
+        self.pub_progress.publish(m)
+        self.get_logger().info(f"[{experiment} {fraction * 100:3.0f}%] {message}")
+
+    def _progress_fn(self, experiment: str) -> ex.Progress:
+        return lambda msg, frac: self._progress(experiment, msg, frac)
+
+    def _record_start(self, name: str) -> str:
+        if not self.get_parameter("record").value:
+            return ""
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        path = Path(self.get_parameter("bag_dir").value) / f"{stamp}-{name}"
+        res = self.stage._call(self._rec_start, StartRecording.Request(bag_path=str(path)))
+        return res.bag_path
+
+    def _record_stop(self, bag: str) -> None:
+        if bag:
+            try:
+                res = self.stage._call(self._rec_stop, StopRecording.Request(), 30.0)
+                self.get_logger().info(f"bag {res.bag_path}: {res.message_count} messages")
+            except StageError as exc:
+                self.get_logger().error(f"recorder stop failed: {exc}")
+
+    def _make_safe(self) -> None:
+        """After a failure leave the stage idle (0 A), like a drive after an abort."""
+        try:
+            self.stage._call(self._set_mode, SetControllerMode.Request(mode="idle"))
+        except StageError as exc:
+            self.get_logger().error(f"could not set the controller idle: {exc}")
+
+    # -- helpers ----------------------------------------------------------------------
+    def _need_open_loop(self) -> ex.OpenLoopResult:
+        if self.open_loop is None:
+            raise ValueError("no NCT yet: run the open-loop experiment (or full tuning) first")
+        return self.open_loop
+
+    def _compensator(self, name: str) -> Compensator:
+        if not self.compensators:
+            raise ValueError("no compensators yet: run design_compensators or full tuning")
+        if not name:
+            return self.compensators[-1]
+        for c in self.compensators:
+            if c.name == name:
+                return c
+        raise ValueError(f"unknown compensator {name!r}; have "
+                         f"{', '.join(c.name for c in self.compensators)}")
+
+    def _start_m(self) -> float:
+        return float(self.get_parameter("start_position_m").value)
+
+    def _in_travel(self, name: str, x: float) -> float:
+        return _finite(name, x, float(self.get_parameter("travel_min_m").value),
+                       float(self.get_parameter("travel_max_m").value))
+
+    def _apply_compensator(self, comp: Compensator, nct: Nct) -> None:
+        self.stage._call(self._load_nct, LoadNct.Request(
+            error_m=nct.e_knots[1:].tolist(), error_rate_m_s=nct.rate_knots[1:].tolist(),
+            alpha_per_s=float(nct.alpha)))
+        self.stage._call(self._set_mode, SetControllerMode.Request(
+            mode="nctf", set_gains=True, kp_a_s_per_m=comp.kp, ki_a_per_m=comp.ki,
+            antiwindup=True))
+
+    # -- experiments ------------------------------------------------------------------
+    def run_open_loop(self, req: RunOpenLoop.Request, res: RunOpenLoop.Response) -> dict:
+        ur = _finite("current_a", _or_default(req.current_a, 6.0), -6.0, 6.0)
+        tr = _finite("duration_s", _or_default(req.duration_s, 0.2), 1e-3, 5.0)
+        rec_s = _finite("record_s", _or_default(req.record_s, 1.5), tr, 30.0)
+        ol = ex.open_loop_experiment(self.stage, ur, tr, rec_s, start_m=self._start_m())
+        self.open_loop = ol
+        if req.load_nct:
+            n = ol.nct
+            self.stage._call(self._load_nct, LoadNct.Request(
+                error_m=n.e_knots[1:].tolist(), error_rate_m_s=n.rate_knots[1:].tolist(),
+                alpha_per_s=n.alpha))
+        r = ol.record
+        res.final_displacement_m, res.k_m_per_a_s, res.alpha_per_s = ol.build.xf, ol.K, ol.alpha
+        res.max_velocity_m_s = float(np.max(np.abs(ol.velocity_m_s)))
+        res.time_s, res.position_m = r.t_s.tolist(), (r.laser_m - r.laser_m[0]).tolist()
+        res.velocity_m_s, res.current_a_curve = ol.velocity_m_s.tolist(), r.current_a.tolist()
+        res.nct_error_m = ol.nct.e_knots.tolist()
+        res.nct_error_rate_m_s = ol.nct.rate_knots.tolist()
+        res.message = f"alpha {ol.alpha:.1f} 1/s, K {ol.K * 1e3:.2f} mm/(A s)"
+        return {"alpha_per_s": ol.alpha, "k_m_per_a_s": ol.K, "xf_m": ol.build.xf,
+                "ur_a": ur, "tr_s": tr, "nct": ol.nct.to_dict()}
+
+    def find_ultimate_gain(self, req, res) -> dict:
+        ol = self._need_open_loop()
+        lo = _finite("kp_min_a_s_per_mm", _or_default(req.kp_min_a_s_per_mm, 0.5), 1e-3, 1e3)
+        if not (math.isfinite(req.kp_max_a_s_per_mm) and req.kp_max_a_s_per_mm > lo):
+            raise ValueError("kp_max_a_s_per_mm must be a finite upper bound above kp_min: "
+                             "an ultimate-gain search needs one")
+        hi = _finite("kp_max_a_s_per_mm", req.kp_max_a_s_per_mm, lo, 1e3)
+        step = _finite("step_m", _or_default(req.step_m, 1e-6), 1e-9, 1e-3)
+        dur = _finite("trial_duration_s", _or_default(req.trial_duration_s, 0.5), 0.25, 10.0)
+        tol = _finite("tolerance_a_s_per_mm", req.tolerance_a_s_per_mm, 0.0, hi)
+        amp = _finite("oscillation_threshold_m", _or_default(req.oscillation_threshold_m,
+                                                              30e-9), 1e-9, 1e-3)
+        ug = ex.ultimate_gain_search(self.stage, ol.nct, lo * 1e3, hi * 1e3, step,
+                                     self._start_m(), dur, abs_tol=tol * 1e3,
+                                     min_amplitude_m=amp,
+                                     progress=self._progress_fn("find_ultimate_gain"))
+        self.kpu = ug.kpu
+        res.kpu_a_s_per_mm, res.step_m = ug.kpu / 1e3, step
+        res.trial_kp_a_s_per_mm = [t.kp / 1e3 for t in ug.trials]
+        res.trial_oscillated = [t.verdict.sustained for t in ug.trials]
+        res.trial_amplitude_m = [t.verdict.amplitude_m for t in ug.trials]
+        wn = np.geomspace(0.01 / T, 0.5 / T, 30)
+        res.omega_n_rad_s = wn.tolist()
+        res.zeta_prac = [zeta_prac(w, ug.kpu, ol.alpha, ol.K) for w in wn]
+        res.message = f"KPu {ug.kpu / 1e3:.3f} A s/mm with a {step * 1e6:g} um step"
+        return {"kpu_a_s_per_m": ug.kpu, "kp_stable_a_s_per_m": ug.kp_stable, "step_m": step,
+                "trials": [{"kp": t.kp, **asdict(t.verdict)} for t in ug.trials]}
+
+    def design(self, req, res) -> dict:
+        ol = self._need_open_loop()
+        kpu = _or_default(req.kpu_a_s_per_mm, (self.kpu or 0.0) / 1e3) * 1e3
+        if kpu <= 0.0:
+            raise ValueError("no KPu: run find_ultimate_gain first or give kpu_a_s_per_mm")
+        alpha = _finite("alpha_per_s", _or_default(req.alpha_per_s, ol.alpha), 1.0, 1e5)
+        K = _finite("k_m_per_a_s", _or_default(req.k_m_per_a_s, ol.K), 1e-6, 10.0)
+        wts = list(req.omega_n_t) or [0.02, 0.1, 0.3]
+        names = list(req.names) or [chr(ord("A") + i) for i in range(len(wts))]
+        for w in wts:
+            _finite("omega_n_t", w, 1e-4, 2.0)
+        margin = _finite("margin", _or_default(req.margin, 0.6), 0.0, 0.99)
+        comps = design_compensators(kpu, alpha, K, T, wts, margin, names)
+        self.compensators = comps
+        if req.load:
+            self._apply_compensator(comps[-1], ol.nct)
+        res.names, res.omega_n_t = [c.name for c in comps], [c.omega_n_T for c in comps]
+        res.omega_n_rad_s = [c.omega_n for c in comps]
+        res.zeta_prac = [zeta_prac(c.omega_n, kpu, alpha, K) for c in comps]
+        res.zeta, res.kp_a_s_per_m = [c.zeta for c in comps], [c.kp for c in comps]
+        res.ki_a_per_m = [c.ki for c in comps]
+        return {"compensators": [asdict(c) for c in comps], "margin": margin}
+
+    def check_stability_limit(self, req, res) -> dict:
+        ol = self._need_open_loop()
+        if self.kpu is None:
+            raise ValueError("no KPu: run find_ultimate_gain first")
+        wts = [_finite("omega_n_t", w, 1e-4, 2.0) for w in req.omega_n_t] or \
+            list(ProcedureConfig().fig9_omega_n_T)
+        step = _finite("step_m", _or_default(req.step_m, 1e-6), 1e-9, 1e-3)
+        dur = _finite("trial_duration_s", _or_default(req.trial_duration_s, 0.5), 0.25, 10.0)
+        amp = _finite("oscillation_threshold_m",
+                      _or_default(req.oscillation_threshold_m, 30e-9), 1e-9, 1e-3)
+        pts, zps = [], []
+        for i, w in enumerate(wts):
+            zp = zeta_prac(w / T, self.kpu, ol.alpha, ol.K)
+            zmax = _finite("zeta_max", _or_default(req.zeta_max, 5.0 * zp), 0.0, 1e6)
+            self._progress("check_stability_limit", f"omega_n T = {w}", i / len(wts))
+            pts.append(ex.stability_limit_search(self.stage, ol.nct, ol.K, w, 0.5 * zp, zmax,
+                                                 step, self._start_m(), dur,
+                                                 min_amplitude_m=amp))
+            zps.append(zp)
+        gaps = [(p.zeta_limit - z) / z for p, z in zip(pts, zps, strict=True)]
+        res.omega_n_t, res.zeta_limit = wts, [p.zeta_limit for p in pts]
+        res.zeta_prac, res.gap = zps, gaps
+        res.mean_gap = float(np.mean(np.abs(gaps)))
+        res.message = f"mean gap {res.mean_gap * 100:.1f}%"
+        return {"points": [asdict(p) for p in pts], "zeta_prac": zps, "mean_gap": res.mean_gap}
+
+    def _setup(self, name: str, antiwindup: bool = True) -> ControlSetup:
+        return ex.nctf_setup(self._compensator(name), self._need_open_loop().nct, antiwindup)
+
+    def run_step(self, req: RunStep.Request, res: RunStep.Response) -> dict:
+        setup = self._setup(req.compensator, req.antiwindup)
+        start = self._in_travel("start position", self.stage.position_m()
+                                if math.isfinite(self.stage.position_m()) else self._start_m())
+        if req.relative:
+            target = self._in_travel("target (start + step_m)",
+                                     start + _finite("step_m", req.step_m))
+        else:
+            target = self._in_travel("target_m", req.target_m)
+        if target == start:
+            raise ValueError("the step height is zero")
+        dur = _finite("duration_s", _or_default(req.duration_s, step_duration_s(target - start)),
+                      0.01, 120.0)
+        band = _finite("settle_band_m", _or_default(req.settle_band_m, 10e-9), 1e-10, 1e-3)
+        r = ex.step_test(self.stage, setup, target - start, dur, start, band)
+        m = r.metrics
+        res.overshoot_ratio, res.rise_time_s = m.overshoot, m.rise_time_s or -1.0
+        res.settling_time_s = -1.0 if m.settling_time_s is None else m.settling_time_s
+        res.final_error_m = m.final_error_m
+        res.max_abs_current_a = float(np.max(np.abs(r.record.current_a)))
+        res.saturated_fraction = float(np.mean(r.record.saturated))
+        res.time_s, res.reference_m = r.record.t_s.tolist(), r.record.reference_m.tolist()
+        res.position_m, res.current_a = r.record.laser_m.tolist(), r.record.current_a.tolist()
+        res.message = (f"overshoot {m.overshoot * 100:.4f}%, steady error "
+                       f"{m.steady_state_error_m * 1e9:.2f} nm")
+        return {"height_m": target - start, "start_m": start, **asdict(m)}
+
+    def run_resolution_test(self, req, res) -> dict:
+        setup = self._setup(req.compensator)
+        step = _finite("step_m", _or_default(req.step_m, 5e-9), 1e-10, 1e-3)
+        n = int(_finite("n_steps", _or_default(req.n_steps, 6), 1, 1000))
+        dwell = _finite("dwell_s", _or_default(req.dwell_s, 0.2), 0.01, 10.0)
+        self._in_travel("staircase end", self._start_m() + n * step)
+        sc = ex.staircase_test(self.stage, setup, step, n, dwell, start_m=self._start_m())
+        rr = sc.resolution
+        res.resolved = all(rr.resolved)
+        res.level_reference_m, res.level_mean_m = sc.levels_m.tolist(), list(rr.means_m)
+        res.level_std_m = list(rr.stds_m)
+        res.time_s, res.reference_m = sc.record.t_s.tolist(), sc.record.reference_m.tolist()
+        res.position_m = sc.record.laser_m.tolist()
+        res.message = f"{sum(rr.resolved)}/{len(rr.resolved)} steps of {step * 1e9:g} nm resolved"
+        return {"step_m": step, **asdict(rr)}
+
+    def run_warm_up(self, req, res) -> dict:
+        setup = self._setup("")
+        amp = _finite("amplitude_m", _or_default(req.amplitude_m, 20e-3), 0.0, 27e-3)
+        f = _finite("frequency_hz", _or_default(req.frequency_hz, 0.6), 1e-3, 50.0)
+        dur = _finite("duration_s", _or_default(req.duration_s, 40.0), 0.01, 600.0)
+        rate = _finite("curve_rate_hz", req.curve_rate_hz, 0.0, 5000.0)
+        rec = ex.warm_up_run(self.stage, setup, amp, f, dur,
+                             progress=self._progress_fn("run_warm_up"))
+        res.max_abs_error_m = float(np.max(np.abs(rec.error_m)))
+        res.rms_current_a = float(np.sqrt(np.mean(rec.current_a ** 2)))
+        if rate > 0:
+            step = max(1, round(1.0 / (rate * T)))
+            res.time_s, res.reference_m = rec.t_s[::step].tolist(), rec.reference_m[::step].tolist()
+            res.position_m = rec.laser_m[::step].tolist()
+        return {"max_abs_error_m": res.max_abs_error_m, "rms_current_a": res.rms_current_a}
+
+    def run_full_tuning(self, req: RunFullTuning.Request, res) -> dict:
+        cfg = ProcedureConfig()
+        changes = {}
+        if req.open_loop_current_a:
+            changes["open_loop_current_a"] = _finite("open_loop_current_a",
+                                                     req.open_loop_current_a, -6.0, 6.0)
+        if req.open_loop_duration_s:
+            changes["open_loop_duration_s"] = _finite("open_loop_duration_s",
+                                                      req.open_loop_duration_s, 1e-3, 5.0)
+        if req.ultimate_gain_step_m:
+            changes["kpu_step_m"] = _finite("ultimate_gain_step_m", req.ultimate_gain_step_m,
+                                            1e-9, 1e-3)
+        if len(req.omega_n_t):
+            if len(req.omega_n_t) != 3:
+                raise ValueError("omega_n_t must give three values (A, B, C)")
+            changes["compensators_omega_n_T"] = tuple(_finite("omega_n_t", w, 1e-4, 2.0)
+                                                      for w in req.omega_n_t)
+        if req.margin:
+            changes["margin"] = _finite("margin", req.margin, 0.0, 0.99)
+        if len(req.step_heights_m):
+            changes["step_heights_m"] = tuple(
+                _finite("step height", h, 1e-9, 40e-3) for h in req.step_heights_m)
+        cfg = replace(cfg, **changes)
+        result = run_procedure(self.stage, cfg, self._progress_fn("run_full_tuning"))
+        ol, comps = result.open_loop, result.compensators
+        self.open_loop, self.kpu, self.compensators = ol, result.ultimate.kpu, comps
+        self._apply_compensator(comps[-1], ol.nct)
+        res.alpha_per_s, res.k_m_per_a_s = ol.alpha, ol.K
+        res.kpu_a_s_per_mm = result.ultimate.kpu / 1e3
+        res.chosen_compensator = comps[-1].name
+        res.kp_a_s_per_m, res.ki_a_per_m = comps[-1].kp, comps[-1].ki
+        res.step_heights_m = list(result.fig15)
+        res.step_final_error_m = [r.metrics.final_error_m for r in result.fig15.values()]
+        res.step_settling_time_s = [-1.0 if r.metrics.settling_time_s is None
+                                    else r.metrics.settling_time_s for r in result.fig15.values()]
+        table = [asdict(r) for r in paper_table(result)]
+        summary = {"alpha_per_s": ol.alpha, "k_m_per_a_s": ol.K,
+                   "kpu_a_s_per_m": result.ultimate.kpu,
+                   "compensators": [asdict(c) for c in comps], "paper_table": table,
+                   "nct": ol.nct.to_dict()}
+        res.report_yaml = to_yaml(summary)
+        res.message = (f"alpha {ol.alpha:.1f} 1/s, K {ol.K * 1e3:.2f} mm/(A s), KPu "
+                       f"{res.kpu_a_s_per_mm:.3f} A s/mm; {comps[-1].name} applied; "
+                       f"{sum(r['meets'] for r in table)}/{len(table)} paper claims met")
+        return summary
 
 
 def main(args=None) -> int:
     rclpy.init(args=args)
     node = None
+    executor = MultiThreadedExecutor(num_threads=4)
     try:
         node = TunerNode()
-        rclpy.spin(node)
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # SIGINT / SIGTERM: a normal way to stop
     finally:
+        executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -16,3 +16,5 @@ float64 current_a             # motor current actually applied over the sample t
 bool amplifier_saturated      # true when the amplifier limited the command in that sample
                               # (6 A current or 45 V voltage limit)
 bool travel_limit_active      # true when the table is at a travel limit (55 mm range)
+string fault                  # latched stage fault: "" (none), "end_stop_low",
+                              # "end_stop_high", "numerical"; cleared only by a reset

@@ -1,0 +1,168 @@
+"""The Stage interface over the ROS graph: what the tuner drives experiments through.
+
+Only topics and services a real stage would offer are used: stage/reset (with hold, so a
+run can be armed before sample 0 is published), stage/release, stage/set_friction, and
+the controller's trace services controller/start_run and controller/get_run. Calls are
+made from the tuner's worker thread while the executor serves the responses on others.
+"""
+
+from __future__ import annotations
+
+import itertools
+import threading
+import time
+from typing import Any
+
+import numpy as np
+import yaml
+from nctf_msgs.msg import ExperimentMarker
+from nctf_msgs.srv import GetRun, ResetStage, SetFrictionCondition, StartRun
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+from .runs import change_points
+from .stage import ControlSetup, RunRecord
+
+SAMPLE_PERIOD_S = 2e-4
+MARKER_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""Markers are few and matter: a recorder that joins late still gets them."""
+
+
+class StageError(RuntimeError):
+    """The stage or controller refused, or did not answer in time."""
+
+
+def _plain(obj: Any) -> Any:
+    """YAML-safe copy: numpy scalars/arrays to Python, tuples to lists."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+def to_yaml(obj: Any) -> str:
+    return yaml.safe_dump(_plain(obj), sort_keys=False)
+
+
+class RosStage:
+    """Stage implementation backed by the simulator and controller nodes."""
+
+    sample_period_s = SAMPLE_PERIOD_S
+
+    def __init__(self, node: Node, callback_group=None, service_timeout_s: float = 5.0,
+                 min_real_time_factor: float = 0.02) -> None:
+        self.node = node
+        self.timeout_s = service_timeout_s
+        self.min_rtf = min_real_time_factor
+        cg = callback_group
+        self._reset = node.create_client(ResetStage, "stage/reset", callback_group=cg)
+        self._release = node.create_client(Trigger, "stage/release", callback_group=cg)
+        self._friction = node.create_client(SetFrictionCondition, "stage/set_friction",
+                                            callback_group=cg)
+        self._start = node.create_client(StartRun, "controller/start_run", callback_group=cg)
+        self._get = node.create_client(GetRun, "controller/get_run", callback_group=cg)
+        self.pub_marker = node.create_publisher(ExperimentMarker, "experiment_markers",
+                                                MARKER_QOS)
+        self._pos = float("nan")
+        self._next_index = -1
+        self._held = False
+        self._ids = itertools.count()
+        self.group = ""  # the experiment the runs belong to, set by the tuner
+
+    def _call(self, client, request, timeout_s: float | None = None):
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            raise StageError(f"service {client.srv_name} is not available: is that node up?")
+        done = threading.Event()
+        future = client.call_async(request)
+        future.add_done_callback(lambda _f: done.set())
+        if not done.wait(timeout_s):
+            client.remove_pending_request(future)
+            raise StageError(f"service {client.srv_name} did not answer within {timeout_s} s")
+        res = future.result()
+        if hasattr(res, "success") and not res.success and client is not self._get:
+            raise StageError(f"{client.srv_name}: {res.message}")
+        return res
+
+    # -- Stage interface ------------------------------------------------------------
+    def move_to_rest(self, x_m: float) -> None:
+        res = self._call(self._reset, ResetStage.Request(position_m=float(x_m), hold=True))
+        self._pos = res.laser_position_m
+        self._next_index = int(res.sample_index)
+        self._held = bool(res.held)
+
+    def position_m(self) -> float:
+        return self._pos
+
+    def set_friction(self, condition: str) -> None:
+        self._call(self._friction, SetFrictionCondition.Request(condition=condition))
+
+    def run(self, setup: ControlSetup, reference_m: np.ndarray) -> RunRecord:
+        ref = np.asarray(reference_m, dtype=float)
+        if ref.ndim != 1 or ref.size == 0 or not np.all(np.isfinite(ref)):
+            raise ValueError("reference must be a non-empty 1-D array of finite positions")
+        idx, levels = change_points(ref)
+        o = setup.options
+        nct = o.get("nct")
+        run_id = f"{self.node.get_name()}-{next(self._ids)}"
+        req = StartRun.Request(
+            run_id=run_id, mode=setup.mode, kp_a_s_per_m=float(o.get("kp", 0.0)),
+            ki_a_per_m=float(o.get("ki", 0.0)), antiwindup=bool(o.get("antiwindup", True)),
+            current_a=float(o.get("current_a", 0.0)),
+            current_duration_s=float(min(o.get("duration_s", 0.0), 1e9)),
+            nct_error_m=[] if nct is None else nct.e_knots.tolist(),
+            nct_rate_m_s=[] if nct is None else nct.rate_knots.tolist(),
+            nct_alpha_per_s=0.0 if nct is None else float(nct.alpha),
+            reference_index=idx, reference_m=levels, n_samples=ref.size,
+            start_index=self._next_index if self._held else -1,
+        )
+        self._call(self._start, req)
+        if self._held:
+            self._call(self._release, Trigger.Request())
+            self._held = False
+        deadline = time.monotonic() + 10.0 + ref.size * SAMPLE_PERIOD_S / self.min_rtf
+        while True:
+            res = self._call(self._get, GetRun.Request(run_id=run_id))
+            if res.done:
+                break
+            if not res.success:
+                raise StageError(f"controller lost run {run_id}: {res.message}")
+            if time.monotonic() > deadline:
+                raise StageError(
+                    f"run {run_id} did not finish in time: is the simulator running?")
+            time.sleep(0.02)
+        rec = RunRecord(
+            t_s=np.asarray(res.time_s), laser_m=np.asarray(res.position_m),
+            reference_m=np.asarray(res.reference_m), command_a=np.asarray(res.command_a),
+            current_a=np.asarray(res.current_a), saturated=np.asarray(res.saturated, bool),
+            frozen=np.asarray(res.frozen, bool), fault=res.fault,
+            start_index=int(res.start_index),
+        )
+        if rec.t_s.size != ref.size:
+            raise StageError(f"run {run_id} ended after {rec.t_s.size} of {ref.size} samples: "
+                             f"{rec.fault or 'stage restarted'}")
+        self._pos = float(rec.laser_m[-1])
+        return rec
+
+    def observe(self, kind: str, params: dict, record: RunRecord, result: dict) -> None:
+        """Mark the run in the bag: start and stop markers stamped with its sim times."""
+        run_id = f"{kind}-{record.start_index}"
+        p = {"start_index": record.start_index, "n_samples": int(record.t_s.size),
+             "group": self.group, **params}
+        for phase, k, res_yaml in (("start", record.start_index, ""),
+                                   ("stop", record.start_index + record.t_s.size,
+                                    to_yaml(result))):
+            m = ExperimentMarker(experiment=kind, run_id=run_id, phase=phase,
+                                 parameters_yaml=to_yaml(p), result_yaml=res_yaml,
+                                 success=not record.fault)
+            t = k * SAMPLE_PERIOD_S
+            m.header.stamp.sec = int(t)
+            m.header.stamp.nanosec = int(round((t - int(t)) * 1e9)) % 1_000_000_000
+            self.pub_marker.publish(m)

@@ -1,0 +1,90 @@
+"""One controller run: set-up, piecewise-constant reference schedule and its trace.
+
+A run is what the tuner asks of the controller: from a start sample, n samples with a
+given set-up and reference, every sample recorded (as a real drive's trace buffer).
+The controller node and the in-process stage both step runs through `Run`, so the
+schedule lookup and the trace are one implementation.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass
+
+import numpy as np
+
+from .stage import ControlSetup, RunRecord
+
+
+def change_points(reference_m: np.ndarray) -> tuple[list[int], list[float]]:
+    """Compress a per-sample reference into (sample offsets, levels) where it changes."""
+    ref = np.asarray(reference_m, dtype=float)
+    idx = np.flatnonzero(np.r_[True, ref[1:] != ref[:-1]])
+    return idx.tolist(), ref[idx].tolist()
+
+
+@dataclass
+class RunSpec:
+    run_id: str
+    setup: ControlSetup
+    reference_index: list[int]
+    reference_m: list[float]
+    n_samples: int
+
+    def validate(self) -> RunSpec:
+        """Raise ValueError with a reason for anything a controller must not run."""
+        if self.n_samples < 1:
+            raise ValueError("n_samples must be at least 1")
+        if len(self.reference_index) != len(self.reference_m) or not self.reference_index:
+            raise ValueError("reference_index and reference_m must be equal, non-empty lists")
+        if self.reference_index[0] != 0:
+            raise ValueError("the first reference change point must be at offset 0")
+        if any(b <= a for a, b in zip(self.reference_index, self.reference_index[1:],
+                                      strict=False)):
+            raise ValueError("reference change points must be strictly ascending")
+        if not np.all(np.isfinite(self.reference_m)):
+            raise ValueError("reference positions must be finite")
+        return self
+
+
+class Run:
+    """A run in progress: reference at each offset, and the trace so far."""
+
+    def __init__(self, spec: RunSpec, start_index: int) -> None:
+        self.spec = spec
+        self.start_index = start_index
+        self.i = 0
+        self.fault = ""
+        n = spec.n_samples
+        self._cols = np.zeros((5, n))  # laser, reference, command, current, unused
+        self._sat = np.zeros(n, dtype=bool)
+        self._frozen = np.zeros(n, dtype=bool)
+
+    @property
+    def done(self) -> bool:
+        return self.i >= self.spec.n_samples
+
+    def reference(self) -> float:
+        """Reference for the present offset (zero-order hold between change points)."""
+        j = bisect.bisect_right(self.spec.reference_index, self.i) - 1
+        return self.spec.reference_m[j]
+
+    def record(self, laser_m: float, ref_m: float, command_a: float, current_a: float,
+               saturated: bool, frozen: bool, fault: str) -> None:
+        i = self.i
+        c = self._cols
+        c[0, i], c[1, i], c[2, i], c[3, i] = laser_m, ref_m, command_a, current_a
+        self._sat[i] = saturated
+        self._frozen[i] = frozen
+        if fault:
+            self.fault = fault
+        self.i = i + 1
+
+    def to_record(self, sample_period_s: float) -> RunRecord:
+        n = self.i
+        c = self._cols[:, :n]
+        return RunRecord(
+            t_s=np.arange(n) * sample_period_s, laser_m=c[0].copy(), reference_m=c[1].copy(),
+            command_a=c[2].copy(), current_a=c[3].copy(), saturated=self._sat[:n].copy(),
+            frozen=self._frozen[:n].copy(), fault=self.fault,
+        )
