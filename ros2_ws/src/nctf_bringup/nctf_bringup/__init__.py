@@ -1,0 +1,1 @@
+"""Bringup, recording and replay of the NCTF stage graph."""

@@ -1,0 +1,1 @@
+"""Plain-Python bag core: schemas, metadata.yaml, MCAP writer, reader, extraction."""

@@ -1,0 +1,232 @@
+"""rosbag2-compatible MCAP bag writer for serialized (CDR) messages; no rclpy.
+
+One bag is a folder ``<name>/`` holding ``<name>_0.mcap`` (as ``ros2 bag record`` names
+it) and, once closed, ``metadata.yaml``. The MCAP file uses the ``ros2`` profile, one
+``ros2msg`` schema per type with the full definition, ``cdr`` channels whose metadata
+carries ``offered_qos_profiles`` and ``topic_type_hash`` (as rosbag2_storage_mcap writes
+them), zstd- or lz4-compressed chunks with message indexes, and a summary (statistics,
+chunk and metadata indexes) so readers can seek and read in time order.
+
+Time: log_time and publish_time are the sim-time header stamp (read from the CDR bytes,
+no deserialisation) for types whose first field is a Header or Time, so the bag is in
+sim time and replays on sim time; other messages get the latest stamp written so far.
+The class is plain Python so that a node can also write its own messages in-process.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+from mcap.writer import CompressionType, IndexType, Writer
+
+from . import schemas
+from .metadata import TopicInfo, bag_metadata, qos_profile, qos_yaml, write_metadata
+
+__all__ = ["BagWriter", "ClosedBag", "WriterError", "cdr_stamp_ns", "write_bag"]
+
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}
+
+
+class WriterError(RuntimeError):
+    """The bag cannot be written as asked; the message says why."""
+
+
+def cdr_stamp_ns(data: bytes | memoryview) -> int:
+    """Stamp (ns) of a CDR message whose first field is builtin_interfaces/Time (directly
+    or as std_msgs/Header.stamp): int32 sec, uint32 nanosec after the 4-byte header."""
+    if len(data) < 12:
+        raise ValueError("CDR payload shorter than encapsulation header + stamp")
+    little = data[1] & 1  # encapsulation kind: 0x0001 CDR_LE, 0x0000 CDR_BE
+    sec, nsec = struct.unpack_from("<iI" if little else ">iI", data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+@dataclass(frozen=True)
+class ClosedBag:
+    """What a closed bag holds: folder, .mcap path and messages written per topic."""
+
+    path: Path
+    mcap_path: Path
+    message_count: int
+    counts: dict[str, int]
+
+
+@dataclass
+class _Topic:
+    info: TopicInfo
+    channel_id: int
+    stamped: bool
+
+
+class BagWriter:
+    """Write serialized messages of known ROS 2 types into a new bag folder.
+
+    Parameters
+    ----------
+    folder : path
+        The bag folder; it must not exist yet or be empty.
+    compression : {"zstd", "lz4", "none"}
+        Chunk compression.
+    chunk_size : int
+        Uncompressed bytes per chunk (the unit a reader can lose when a file is cut).
+    search : paths
+        Extra share roots for .msg lookup (see ``schemas.find_definition``).
+    """
+
+    def __init__(self, folder: str | Path, *, compression: str = "zstd",
+                 chunk_size: int = 1 << 20, search: Sequence[str | Path] = (),
+                 ros_distro: str = "jazzy") -> None:
+        self.path = Path(folder)
+        if self.path.exists() and (not self.path.is_dir() or any(self.path.iterdir())):
+            raise WriterError(f"{self.path}: exists and is not an empty folder")
+        if compression not in _COMPRESSION:
+            raise WriterError(f"compression {compression!r} not in {sorted(_COMPRESSION)}")
+        self.path.mkdir(parents=True, exist_ok=True)
+        self.mcap_path = self.path / f"{self.path.name}_0.mcap"
+        self._search = tuple(str(p) for p in search)
+        self._distro = ros_distro
+        self._fh = open(self.mcap_path, "wb")  # noqa: SIM115 - closed in close()
+        self._mcap = Writer(self._fh, chunk_size=chunk_size,
+                            compression=_COMPRESSION[compression],
+                            index_types=IndexType.ALL, use_chunking=True,
+                            use_statistics=True, use_summary_offsets=True)
+        self._mcap.start(profile="ros2", library="nctf_bringup")
+        self._schemas: dict[str, int] = {}
+        self._topics: dict[str, _Topic] = {}
+        self._by_channel: dict[int, _Topic] = {}
+        self._custom: dict[str, str] = {}
+        self._t_min = 2**63 - 1
+        self._t_max = 0
+        self._last_ns = 0
+        self._closed: ClosedBag | None = None
+
+    # -- topics --------------------------------------------------------------------------
+    def add_topic(self, topic: str, type_name: str,
+                  qos: Sequence[Mapping[str, Any]] | None = None,
+                  stamped: bool | None = None) -> int:
+        """Register a topic (once) and return its channel id.
+
+        ``qos``: offered QoS profiles (rosbag2 dicts, see ``metadata.qos_profile``);
+        default one reliable/volatile profile. ``stamped``: take log_time from the header
+        stamp; default: yes when the type starts with a Header/Time.
+        """
+        if topic in self._topics:
+            t = self._topics[topic]
+            if t.info.type != schemas.normalize_type(type_name):
+                raise WriterError(f"{topic}: already added with type {t.info.type}")
+            return t.channel_id
+        type_name = schemas.normalize_type(type_name)
+        if type_name not in self._schemas:
+            text = schemas.message_definition(type_name, self._search)
+            self._schemas[type_name] = self._mcap.register_schema(
+                name=type_name, encoding="ros2msg", data=text.encode("utf-8"))
+        profiles = [dict(q) for q in (qos if qos is not None else [qos_profile()])]
+        thash = schemas.type_hash(type_name, self._search)
+        cid = self._mcap.register_channel(
+            topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name],
+            metadata={"offered_qos_profiles": qos_yaml(profiles), "topic_type_hash": thash},
+        )
+        if stamped is None:
+            stamped = schemas.stamp_first(type_name, self._search)
+        t = _Topic(TopicInfo(topic, type_name, 0, profiles, thash), cid, bool(stamped))
+        self._topics[topic] = t
+        self._by_channel[cid] = t
+        return cid
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written per topic so far."""
+        return {name: t.info.message_count for name, t in self._topics.items()}
+
+    # -- messages ------------------------------------------------------------------------
+    def write(self, channel_id: int, data: bytes, log_time_ns: int | None = None,
+              publish_time_ns: int | None = None) -> int:
+        """Write one CDR message; returns the log time used (ns).
+
+        ``log_time_ns`` None: the header stamp for stamped topics, else the latest time
+        written so far.
+        """
+        t = self._by_channel.get(channel_id)
+        if t is None:
+            raise WriterError(f"unknown channel id {channel_id}")
+        if self._closed is not None:
+            raise WriterError(f"{self.path}: already closed")
+        if log_time_ns is None:
+            log_time_ns = cdr_stamp_ns(data) if t.stamped else self._last_ns
+        pub = log_time_ns if publish_time_ns is None else publish_time_ns
+        info = t.info
+        self._mcap.add_message(channel_id, log_time_ns, bytes(data), pub, info.message_count)
+        info.message_count += 1
+        if log_time_ns < self._t_min:
+            self._t_min = log_time_ns
+        if log_time_ns > self._t_max:
+            self._t_max = log_time_ns
+        if log_time_ns > self._last_ns:
+            self._last_ns = log_time_ns
+        return log_time_ns
+
+    def write_topic(self, topic: str, data: bytes, log_time_ns: int | None = None) -> int:
+        """``write`` by topic name (the topic must have been added)."""
+        t = self._topics.get(topic)
+        if t is None:
+            raise WriterError(f"{topic}: not added to {self.path}")
+        return self.write(t.channel_id, data, log_time_ns)
+
+    # -- annotations ---------------------------------------------------------------------
+    def add_metadata(self, name: str, values: Mapping[str, Any], custom: bool = True) -> None:
+        """An MCAP metadata record (string map); with ``custom`` also kept for
+        metadata.yaml custom_data under ``name.key``. Non-strings are stored as YAML."""
+        flat = {str(k): v if isinstance(v, str) else yaml.safe_dump(v).strip()
+                for k, v in values.items()}
+        self._mcap.add_metadata(name, flat)
+        if custom:
+            self._custom.update({f"{name}.{k}": v for k, v in flat.items()})
+
+    # -- closing -------------------------------------------------------------------------
+    def close(self, extra_counts: Mapping[str, int] | None = None) -> ClosedBag:
+        """Finish the MCAP file (indexes, summary) and write metadata.yaml; idempotent.
+
+        ``extra_counts``: received counts per topic to store in custom_data next to the
+        written ones (a recorder's own loss check).
+        """
+        if self._closed is not None:
+            return self._closed
+        if extra_counts:
+            self._custom.update({f"received.{k}": str(v) for k, v in extra_counts.items()})
+        infos = [t.info for t in self._topics.values()]
+        doc = bag_metadata(self.mcap_path.name, infos, self._t_min, self._t_max,
+                           self._custom, ros_distro=self._distro)
+        inner = doc["rosbag2_bagfile_information"]
+        self._mcap.add_metadata("rosbag2", {
+            "serialized_metadata": yaml.safe_dump(inner, default_flow_style=False,
+                                                  sort_keys=False),
+            "ROS_DISTRO": self._distro,
+        })
+        self._mcap.finish()
+        self._fh.close()
+        write_metadata(self.path, doc)
+        self._closed = ClosedBag(self.path, self.mcap_path, inner["message_count"],
+                                 self.counts)
+        return self._closed
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def write_bag(folder: str | Path, topics: Mapping[str, str],
+              messages: Iterable[tuple[str, bytes]], **kwargs: Any) -> ClosedBag:
+    """Convenience: write ``(topic, cdr)`` pairs for ``topics`` {name: type} and close."""
+    with BagWriter(folder, **kwargs) as w:
+        ids = {name: w.add_topic(name, typ) for name, typ in topics.items()}
+        for topic, data in messages:
+            w.write(ids[topic], data)
+    return w.close()

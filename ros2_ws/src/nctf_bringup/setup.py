@@ -1,0 +1,31 @@
+"""ament_python package of the recorder, replay and bag core; colcon builds it."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "nctf_bringup"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "tests"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="NCTF stage maintainers",
+    maintainer_email="maintainers@nctf-stage.dev",
+    description="MCAP recorder, bag replay and bag analysis core for the NCTF stage graph",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "recorder_node = nctf_bringup.recorder_node:main",
+            "replay_node = nctf_bringup.replay_node:main",
+        ],
+    },
+)
