@@ -1,0 +1,228 @@
+"""Recorder node: the graph's topics into rosbag2-compatible MCAP bags, by service.
+
+Services ``recorder/start`` (StartRecording: bag_path, topics) and ``recorder/stop``
+(StopRecording: bag_path, message_count). Subscriptions to the project's topics exist
+from the node's start (raw CDR, reliable, KEEP_ALL: a lagging recorder makes DDS hold
+messages back rather than drop them), so a start takes effect at once, with no
+discovery delay; messages are only written while a bag is open. A stop waits until the
+bag is drained (see nctf_bringup.bag.recording) before it closes the bag.
+
+Parameters: bag_dir (folder for bags started with bag_path ""), bag_path (start
+recording at once when set), compression (zstd, lz4, none), chunk_size, stop_timeout_s,
+stop_quiet_s. The node spins a SingleThreadedExecutor: rclpy's experimental
+EventsExecutor (Jazzy 7.1) lost service responses and ignored SIGINT when tried here.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from nctf_msgs.srv import StartRecording, StopRecording
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .bag.metadata import qos_profile
+from .bag.recording import DEFAULT_TOPICS, Recording, TopicSpec
+from .bag.writer import WriterError
+
+_MAX_TAKE = 2000  # messages taken per dispatch, so services and timers still get turns
+_PARAMS: dict[str, tuple[Any, str]] = {
+    "bag_dir": ("bags", "folder of bags started with an empty bag_path"),
+    "bag_path": ("", "if set: start recording to this bag folder at once"),
+    "compression": ("zstd", "chunk compression: zstd, lz4 or none"),
+    "chunk_size": (1 << 20, "uncompressed bytes per MCAP chunk"),
+    "stop_timeout_s": (5.0, "longest wait for in-flight messages on stop (s, wall)"),
+    "stop_quiet_s": (0.1, "stop closes once no message came for this long (s, wall)"),
+}
+
+
+def message_class(type_name: str) -> Any:
+    """'pkg/msg/Type' -> the generated Python class."""
+    pkg, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def subscription_qos(spec: TopicSpec) -> QoSProfile:
+    durability = (DurabilityPolicy.TRANSIENT_LOCAL if spec.durability == "transient_local"
+                  else DurabilityPolicy.VOLATILE)
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=spec.depth,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+
+
+class RecorderNode(Node):
+    """Wiring only: subscriptions -> Recording.receive; services -> open/close."""
+
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        for name, (default, text) in _PARAMS.items():
+            self.declare_parameter(name, default, _descriptor(text))
+        self._specs: dict[str, TopicSpec] = dict(DEFAULT_TOPICS)
+        self._subs: dict[str, Any] = {}
+        self.recording: Recording | None = None
+        for topic in self._specs:
+            self._subscribe(topic)
+        self.create_service(StartRecording, "recorder/start", self._on_start)
+        self.create_service(StopRecording, "recorder/stop", self._on_stop)
+        path = self.get_parameter("bag_path").value
+        if path:
+            ok, text, _ = self.start(path, [])
+            (self.get_logger().info if ok else self.get_logger().error)(text)
+
+    # -- subscriptions -------------------------------------------------------------------
+    def _subscribe(self, topic: str) -> None:
+        spec = self._specs[topic]
+        cls = message_class(spec.type)
+
+        def on_msg(data: bytes, topic: str = topic) -> None:
+            # One executor dispatch costs ~50 us in rclpy, too much for 20k msg/s: take
+            # whatever else is queued on this subscription in the same call.
+            rec = self.recording
+            sub = self._subs[topic]
+            n = 0
+            while True:
+                if rec is not None:
+                    rec.receive(topic, data)
+                n += 1
+                if n >= _MAX_TAKE:
+                    return
+                with sub.handle:
+                    got = sub.handle.take_message(cls, True)
+                if got is None:
+                    return
+                data = got[0]
+
+        self._subs[topic] = self.create_subscription(
+            cls, topic, on_msg, subscription_qos(spec), raw=True)
+
+    def _offered_qos(self, topic: str) -> list[dict[str, Any]]:
+        """The publishers' QoS as rosbag2 records it; the expected one if none yet."""
+        out = []
+        for info in self.get_publishers_info_by_topic(topic):
+            q = info.qos_profile
+            out.append(qos_profile(
+                reliability=q.reliability.name.lower(), durability=q.durability.name.lower(),
+                history=q.history.name.lower(), depth=int(q.depth)))
+        spec = self._specs[topic]
+        return out or [qos_profile(durability=spec.durability, depth=spec.depth)]
+
+    # -- start / stop --------------------------------------------------------------------
+    def start(self, bag_path: str, topics: list[str]) -> tuple[bool, str, str]:
+        """Open a bag; returns (success, message, bag_path)."""
+        if self.recording is not None:
+            return False, f"already recording to {self.recording.path}", str(
+                self.recording.path)
+        names = list(topics) or list(DEFAULT_TOPICS)
+        for t in names:
+            if t not in self._specs:
+                found = dict(self.get_topic_names_and_types()).get(t)
+                if not found:
+                    return False, f"unknown topic {t}: not a project topic, not in graph", ""
+                self._specs[t] = TopicSpec(found[0])
+                self._subscribe(t)
+        if not bag_path:
+            stamp = time.strftime("%Y%m%d_%H%M%S")
+            bag_path = str(Path(self.get_parameter("bag_dir").value) / f"nctf_{stamp}")
+        table = {t: (self._specs[t].type, self._offered_qos(t), self._specs[t].sim_stamped)
+                 for t in names}
+        try:
+            self.recording = Recording(Path(bag_path), table,
+                                       compression=self.get_parameter("compression").value,
+                                       chunk_size=int(self.get_parameter("chunk_size").value))
+        except (WriterError, OSError) as exc:
+            return False, f"cannot open {bag_path}: {exc}", bag_path
+        return True, f"recording {len(names)} topics to {bag_path}", bag_path
+
+    def _on_start(self, request: StartRecording.Request, response: StartRecording.Response
+                  ) -> StartRecording.Response:
+        response.success, response.message, response.bag_path = self.start(
+            request.bag_path, list(request.topics))
+        return response
+
+    def _on_stop(self, _request: StopRecording.Request, response: StopRecording.Response
+                 ) -> StopRecording.Response:
+        if self.recording is None:
+            response.success, response.message = False, "not recording"
+            return response
+        closed = self.stop()
+        response.success = True
+        response.bag_path = str(closed.path)
+        response.message_count = closed.message_count
+        response.message = f"closed {closed.path}: {closed.message_count} messages (" + \
+            ", ".join(f"{k} {v}" for k, v in closed.counts.items()) + ")"
+        return response
+
+    def stop(self) -> Any:
+        """Drain what is still in flight (Recording.drained), then close the bag.
+
+        The drain takes messages from the subscriptions itself, inside this callback, so
+        it needs no second thread and cannot race the executor.
+        """
+        rec = self.recording
+        if rec is None:
+            return None
+        quiet = float(self.get_parameter("stop_quiet_s").value)
+        timeout = float(self.get_parameter("stop_timeout_s").value)
+        t0 = time.monotonic()
+        while not rec.drained(time.monotonic() - t0, quiet_s=quiet, timeout_s=timeout):
+            if not self._take_all(rec):
+                time.sleep(0.002)
+        return self.close()
+
+    def _take_all(self, rec: Recording) -> int:
+        """Take every queued message of every recorded subscription; returns how many."""
+        n = 0
+        for topic, sub in self._subs.items():
+            if topic not in rec.topics:
+                continue
+            cls = sub.msg_type
+            while True:
+                with sub.handle:
+                    got = sub.handle.take_message(cls, True)
+                if got is None:
+                    break
+                rec.receive(topic, got[0])
+                n += 1
+        return n
+
+    def close(self) -> Any:
+        """Close the open bag (if any) and return what it holds."""
+        rec, self.recording = self.recording, None
+        if rec is None:
+            return None
+        closed = rec.close()
+        self.get_logger().info(f"closed {closed.path}: {closed.counts}")
+        return closed
+
+
+def _descriptor(text: str) -> Any:
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    return ParameterDescriptor(description=text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    rclpy.init(args=argv if argv is not None else sys.argv)
+    node = None
+    try:
+        node = RecorderNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.close()  # an open bag is closed, not left without its summary
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
