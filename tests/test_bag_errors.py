@@ -1,0 +1,99 @@
+"""Damaged bags give clear errors naming the problem, and their readable part is read."""
+
+from __future__ import annotations
+
+import os
+import shutil
+
+import pytest
+from bag_fixtures import write_step_bag
+from nctf_bringup.bag.extract import ExtractError, experiment_table, list_experiments
+from nctf_bringup.bag.reader import BagError, BagReader, MissingTopicError
+
+
+@pytest.fixture(scope="module")
+def sound_bag(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("bags") / "sound"
+    closed, written = write_step_bag(folder, n=4000, chunk_size=32 * 1024)
+    return folder, closed, written
+
+
+def copy_bag(src, dst):
+    shutil.copytree(src, dst)
+    return dst, dst / f"{src.name}_0.mcap"
+
+
+def test_truncated_bag_names_the_cut_and_reads_every_chunk_before_it(sound_bag, tmp_path):
+    src, closed, written = sound_bag
+    folder, mcap = copy_bag(src, tmp_path / "sound")
+    size = mcap.stat().st_size
+    with open(mcap, "r+b") as fh:
+        fh.truncate(size // 2)
+    bag = BagReader(folder)
+    text = " ".join(bag.problems)
+    assert "summary unreadable" in text and "truncated or corrupt at byte" in text
+    assert "sound_0.mcap" in text
+    got = [m for m in bag.messages(["/stage/state"])]
+    total = written["counts"]["/stage/state"]
+    assert 0 < len(got) < total
+    assert [m.data for m in got] == written["state_cdr"][: len(got)]  # an exact prefix
+    assert "has" in text and "metadata.yaml says" in text  # counts differ from metadata
+
+
+def test_random_bytes_are_refused_as_not_an_mcap_file(tmp_path):
+    folder = tmp_path / "junk"
+    folder.mkdir()
+    (folder / "junk_0.mcap").write_bytes(os.urandom(4096))
+    with pytest.raises(BagError, match="not an MCAP file"):
+        BagReader(folder)
+
+
+def test_corrupt_chunk_is_skipped_and_named_and_the_later_chunks_still_read(
+        sound_bag, tmp_path):
+    src, closed, written = sound_bag
+    folder, mcap = copy_bag(src, tmp_path / "sound")
+    data = bytearray(mcap.read_bytes())
+    # Damage the compressed payload of one chunk in the middle (framing intact).
+    mid = len(data) // 2
+    data[mid:mid + 64] = os.urandom(64)
+    with open(mcap, "wb") as fh:
+        fh.write(data[: len(data) - 200])  # also lose the summary
+    bag = BagReader(folder)
+    text = " ".join(bag.problems)
+    assert "corrupt" in text
+    got = [m.data for m in bag.messages(["/stage/state"])]
+    assert 0 < len(got) < written["counts"]["/stage/state"]
+    assert set(got) <= set(written["state_cdr"])
+
+
+def test_missing_metadata_yaml_is_reported_and_the_mcap_is_still_read(sound_bag, tmp_path):
+    src, _closed, written = sound_bag
+    folder, _mcap = copy_bag(src, tmp_path / "sound")
+    (folder / "metadata.yaml").unlink()
+    bag = BagReader(folder)
+    assert any("metadata.yaml: missing" in p for p in bag.problems)
+    assert bag.topics["/stage/state"].message_count == written["counts"]["/stage/state"]
+    assert [e.run_id for e in list_experiments(bag)] == ["step-1"]
+
+
+def test_missing_topic_error_names_the_topic(tmp_path):
+    folder = tmp_path / "nocmd"
+    write_step_bag(folder, n=1000, skip_topics=("/stage/current_command",
+                                                "/experiment_markers"))
+    bag = BagReader(folder)
+    with pytest.raises(MissingTopicError, match="/experiment_markers"):
+        list_experiments(bag)
+
+
+def test_run_without_command_samples_reports_which_topic_is_missing(tmp_path):
+    folder = tmp_path / "nocmd"
+    write_step_bag(folder, n=1000, skip_topics=("/stage/current_command",))
+    rows = experiment_table(BagReader(folder))
+    assert "no /stage/current_command messages" in rows[0]["error"]
+    assert rows[0]["live"] is not None  # the live result is still listed
+
+
+def test_missing_bag_folder_error_names_the_path(tmp_path):
+    with pytest.raises(BagError, match="no such bag"):
+        BagReader(tmp_path / "absent")
+    assert issubclass(ExtractError, BagError)

@@ -1,0 +1,102 @@
+"""Recorder and replay nodes in a real DDS graph.
+
+A separate publisher process (tests/bag_publisher.py, the graph's topics at 5 kHz, a
+marked step run) calls recorder/start and recorder/stop around its run, as the tuner
+does; every message it published must be in the bag. Replay of that bag into a second
+recorder must reproduce the /stage/state stream byte for byte, in order.
+Each test holds its own ROS_DOMAIN_ID, discovers on localhost only, waits on conditions
+(subscriber matching, service availability) with deadlines, and stops its processes
+by PID.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import pytest
+from graph_helpers import REPO_INSTALL, RosProcess, domain_id, python_exe, ros_env
+from nctf_bringup.bag.extract import experiment_table
+from nctf_bringup.bag.reader import BagReader
+
+pytestmark = pytest.mark.slow
+
+PUBLISHER = Path(__file__).resolve().parent / "bag_publisher.py"
+LIB = REPO_INSTALL / "nctf_bringup" / "lib" / "nctf_bringup"
+SAMPLES = 25000  # 5 s of stage time at 5 kHz: ~105k messages
+
+
+@pytest.fixture(scope="module")
+def graph_env(tmp_path_factory):
+    if not (LIB / "recorder_node").is_file():
+        pytest.fail(f"{LIB} has no recorder_node: run ./scripts/setup.sh first")
+    home = tmp_path_factory.mktemp("ros")
+    with domain_id() as dom:
+        yield ros_env(install=REPO_INSTALL, domain=dom, ros_home=home)
+
+
+def run_publisher(args: list[str], env: dict, timeout: float) -> dict:
+    out = subprocess.run(
+        ["timeout", "-s", "KILL", str(int(timeout) + 5), python_exe(), str(PUBLISHER),
+         *args, "--timeout", str(timeout)],
+        env=env, capture_output=True, text=True, timeout=timeout + 10,
+        start_new_session=True, stdin=subprocess.DEVNULL)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def recorded(graph_env, tmp_path_factory):
+    base = tmp_path_factory.mktemp("rec")
+    bag = base / "run5k"
+    with RosProcess([str(LIB / "recorder_node")], graph_env, base / "recorder.log",
+                    deadline_s=150) as rec:
+        report = run_publisher(["--samples", str(SAMPLES), "--rate", "5000",
+                                "--record", str(bag)], graph_env, timeout=120)
+        assert report["stop"]["success"], (report, rec.output())
+    return bag, report
+
+
+def test_recorder_loses_no_message_at_5khz_from_a_separate_publisher(recorded):
+    bag_path, report = recorded
+    bag = BagReader(bag_path)
+    assert bag.complete, bag.problems
+    recorded_counts = {n: t.message_count for n, t in bag.topics.items()
+                       if n in report["published"]}
+    assert recorded_counts == report["published"]  # zero loss on every topic
+    assert report["stop"]["message_count"] == sum(report["published"].values())
+    idx = [bag.decode(m).sample_index for m in bag.messages(["/stage/state"])]
+    assert idx == list(range(report["first_index"], report["last_index"] + 1))
+    custom = bag.metadata["custom_data"]
+    assert int(custom["received./stage/state"]) == SAMPLES
+    print(f"published rate {report['rate_achieved_hz']:.0f} samples/s, "
+          f"{sum(report['published'].values())} messages, lost 0")
+
+
+def test_bag_metrics_equal_the_live_metrics_of_the_same_run(recorded):
+    bag_path, report = recorded
+    rows = experiment_table(BagReader(bag_path))
+    assert len(rows) == 1 and rows[0]["experiment"] == "step"
+    assert rows[0]["metrics"] == report["live_step"]
+    assert rows[0]["mismatch"] == []
+
+
+def test_replay_reproduces_the_recorded_stage_state_stream(recorded, graph_env, tmp_path):
+    bag_path, _report = recorded
+    copy = tmp_path / "replayed"
+    with RosProcess([str(LIB / "recorder_node"), "--ros-args", "-p", f"bag_path:={copy}"],
+                    graph_env, tmp_path / "recorder.log", deadline_s=150) as rec:
+        play = subprocess.run(
+            ["timeout", "-s", "KILL", "100", str(LIB / "replay_node"), "--ros-args",
+             "-p", f"bag:={bag_path}", "-p", "rate:=0.0", "-p", "wait_subscribers:=1",
+             "-p", "topics:=[/stage/state, /experiment_markers]"],
+            env=graph_env, capture_output=True, text=True, timeout=110,
+            start_new_session=True, stdin=subprocess.DEVNULL)
+        assert play.returncode == 0, play.stderr[-3000:]
+        stop = run_publisher(["--stop-only"], graph_env, timeout=60)["stop"]
+        assert stop["success"], (stop, rec.output())
+    original = [m.data for m in BagReader(bag_path).messages(["/stage/state"])]
+    replayed = [m.data for m in BagReader(copy).messages(["/stage/state"])]
+    assert len(replayed) == len(original) == SAMPLES
+    assert replayed == original
