@@ -1,6 +1,7 @@
 """Shared helpers for tests that build the workspace or start ROS 2 processes.
 
-Hygiene that every graph test gets from here:
+Hygiene that every graph test gets from here (the environment, the domain locks and the
+stopping by PID are scripts/graph.py's, shared with `graph.py up/down` and the main job):
 - `ros_env()`: the project's ROS 2 environment (scripts/env.sh) for a chosen workspace
   install, built from a clean copy of this process's environment, with its own
   ROS_DOMAIN_ID and localhost-only discovery.
@@ -15,18 +16,27 @@ No fixed sleeps: waiting is done on a condition with a deadline.
 from __future__ import annotations
 
 import contextlib
-import fcntl
-import os
-import random
-import signal
+import importlib.util
 import subprocess
 import sys
-import tempfile
-import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def _load_graph():
+    """scripts/graph.py (environment, domain locks, stopping by PID), loaded once."""
+    if "nctf_graph" not in sys.modules:
+        spec = importlib.util.spec_from_file_location("nctf_graph", REPO / "scripts" / "graph.py")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules["nctf_graph"] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules["nctf_graph"]
+
+
+_graph = _load_graph()
+graph = _graph  # the module, for tests that use more of it
 WS_SRC = REPO / "ros2_ws" / "src"
 REPO_INSTALL = REPO / "ros2_ws" / "install"
 PEERS = Path(__file__).resolve().parent / "ros_peers.py"
@@ -35,40 +45,13 @@ EXECUTABLES = {
     "ballscrew_sim": ("sim_node",),
     "nctf_controller": ("controller_node", "tuner_node"),
 }
-
-# Variables that tie an environment to one ROS install or graph; dropped before sourcing
-# env.sh so that a test's environment holds only the install it asked for.
-_ROS_VARS = (
-    "AMENT_PREFIX_PATH", "CMAKE_PREFIX_PATH", "COLCON_PREFIX_PATH", "PYTHONPATH",
-    "LD_LIBRARY_PATH", "ROS_DOMAIN_ID", "_ROS_WHEELS_BOOTSTRAP_COMPLETE",
-    "NCTF_WS_INSTALL", "ROS_LOCALHOST_ONLY", "ROS_AUTOMATIC_DISCOVERY_RANGE",
-)
-
-# Fast DDS maps domain d to UDP ports 7400 + 250*d + ...; ids up to 232 are valid.
-_DOMAIN_RANGE = range(1, 200)
-_LOCK_DIR = Path(tempfile.gettempdir()) / "nctf-ros-domains"
+Graph = _graph.Graph
+stop_pid = _graph.stop_pid
 
 
-@contextlib.contextmanager
-def domain_id() -> Iterator[int]:
+def domain_id() -> contextlib.AbstractContextManager[int]:
     """Hold a ROS_DOMAIN_ID no other process using this helper holds at the same time."""
-    _LOCK_DIR.mkdir(exist_ok=True)
-    ids = list(_DOMAIN_RANGE)
-    random.Random(os.getpid() ^ time.monotonic_ns()).shuffle(ids)
-    for d in ids:
-        fh = open(_LOCK_DIR / f"{d}.lock", "w")  # noqa: SIM115 - held until released
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            fh.close()
-            continue
-        try:
-            yield d
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-            fh.close()
-        return
-    raise RuntimeError("no free ROS_DOMAIN_ID")
+    return _graph.hold_domain()
 
 
 def ros_env(
@@ -78,23 +61,7 @@ def ros_env(
     extra: Mapping[str, str] | None = None,
 ) -> dict[str, str]:
     """The environment scripts/env.sh gives, overlaying `install` (None: no workspace)."""
-    base = {k: v for k, v in os.environ.items() if k not in _ROS_VARS}
-    base["NCTF_WS_INSTALL"] = str(install) if install is not None else "/nonexistent"
-    out = subprocess.run(
-        ["bash", "-c", f'source "{REPO}/scripts/env.sh" >/dev/null && env -0'],
-        env=base, capture_output=True, timeout=60, check=True,
-    ).stdout
-    env = dict(item.split("=", 1) for item in out.decode().split("\0") if "=" in item)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["PYTHONUNBUFFERED"] = "1"
-    if domain is not None:
-        env["ROS_DOMAIN_ID"] = str(domain)
-    if ros_home is not None:
-        env["ROS_HOME"] = str(ros_home)
-        env["ROS_LOG_DIR"] = str(ros_home / "log")
-    if extra:
-        env.update(extra)
-    return env
+    return _graph.ros_env(install, domain, ros_home=ros_home, extra=extra)
 
 
 def python_exe() -> str:
@@ -156,23 +123,11 @@ class RosProcess:
         return self.proc.pid
 
     def stop(self, grace_s: float = 10.0) -> int | None:
-        """SIGINT to our PID (`timeout`, which passes it on to the command once), then
-        SIGKILL to the process group our PID leads after grace_s."""
+        """SIGINT to our PID (`timeout`, which passes it on to the command once), SIGTERM
+        after grace_s, then SIGKILL to the process group our PID leads (graph.stop_pid)."""
         if self.proc is None:
             return None
-        if self.proc.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(self.proc.pid, signal.SIGINT)
-            try:
-                self.proc.wait(timeout=grace_s)
-            except subprocess.TimeoutExpired:
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(timeout=grace_s)
-        # Whatever is left of the group (the child of `timeout`), by the same PID.
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.killpg(self.proc.pid, signal.SIGKILL)
-        return self.proc.returncode
+        return stop_pid(self.proc.pid, popen=self.proc, grace_s=grace_s).returncode
 
     def wait(self, timeout: float) -> int:
         assert self.proc is not None

@@ -1,0 +1,71 @@
+"""The whole stage graph: simulator, NCTF controller, tuner (and the recorder).
+
+    ros2 launch nctf_bringup stage.launch.py
+    ros2 launch nctf_bringup stage.launch.py time_mode:=realtime seed:=3 record:=true
+    ros2 launch nctf_bringup stage.launch.py params_file:=/path/to/overrides.yaml
+
+Each node loads its parameter YAML from this package's config/ (stage_table1.yaml,
+controller.yaml, tuner.yaml: the nodes' defaults, written out), then params_file if
+given (a ROS parameter file with sections per node name, or `/**` for all), then the
+time_mode and seed arguments. Without a ROS 2 distro, ./scripts/graph.py up starts the
+same graph from the same executables.
+"""
+
+from pathlib import Path
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+ARGS = {
+    "time_mode": ("lockstep", "lockstep (deterministic) or realtime (5 kHz wall clock)"),
+    "seed": ("0", "the simulator's laser noise seed"),
+    "record": ("false", "also start the recorder node (recorder/start, recorder/stop)"),
+    "params_file": ("", "extra ROS parameter YAML for every node, applied last"),
+    "stage_params": ("", "stage parameter YAML; '' : config/stage_table1.yaml"),
+    "controller_params": ("", "controller parameter YAML; '': config/controller.yaml"),
+    "tuner_params": ("", "tuner parameter YAML; '': config/tuner.yaml"),
+    "log_level": ("info", "log level of every node"),
+}
+
+
+def _nodes(context):
+    cfg = Path(get_package_share_directory("nctf_bringup")) / "config"
+
+    def arg(name: str) -> str:
+        return LaunchConfiguration(name).perform(context)
+
+    def files(own: str, default: str) -> list[str]:
+        out = [arg(own) or str(cfg / default)]
+        return out + ([arg("params_file")] if arg("params_file") else [])
+
+    if arg("time_mode") not in ("lockstep", "realtime"):
+        raise ValueError(f"time_mode:={arg('time_mode')}: expected lockstep or realtime")
+    ros_args = ["--log-level", arg("log_level")]
+    nodes = [
+        Node(package="ballscrew_sim", executable="sim_node", name="ballscrew_sim",
+             parameters=[*files("stage_params", "stage_table1.yaml"),
+                         {"time_mode": arg("time_mode"), "seed": int(arg("seed"))}],
+             output="screen", ros_arguments=ros_args),
+        Node(package="nctf_controller", executable="controller_node", name="nctf_controller",
+             parameters=files("controller_params", "controller.yaml"),
+             output="screen", ros_arguments=ros_args),
+        Node(package="nctf_controller", executable="tuner_node", name="nctf_tuner",
+             parameters=files("tuner_params", "tuner.yaml"),
+             output="screen", ros_arguments=ros_args),
+    ]
+    if arg("record").lower() in ("true", "1", "yes"):
+        nodes.append(Node(package="nctf_bringup", executable="recorder_node",
+                          name="nctf_recorder",
+                          parameters=[arg("params_file")] if arg("params_file") else [],
+                          output="screen", ros_arguments=ros_args))
+    return nodes
+
+
+def generate_launch_description() -> LaunchDescription:
+    return LaunchDescription(
+        [DeclareLaunchArgument(n, default_value=d, description=h) for n, (d, h) in ARGS.items()]
+        + [OpaqueFunction(function=_nodes)]
+    )
