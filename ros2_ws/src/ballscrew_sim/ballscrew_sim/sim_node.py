@@ -14,6 +14,7 @@ Physical parameters (Table 1, friction, sensors) take effect at the next reset.
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 
@@ -22,7 +23,8 @@ from builtin_interfaces.msg import Time
 from nctf_msgs.msg import CurrentCommand, StageState, StageTruth, TimingStats
 from nctf_msgs.srv import ResetStage, SetFrictionCondition
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -32,7 +34,8 @@ from .params import StageParams, flat_params, friction_condition, from_flat
 from .plant import BallscrewPlant
 
 NODE_NAME = "ballscrew_sim"
-STREAM_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+STREAM_QOS = QoSProfile(depth=25000, reliability=ReliabilityPolicy.RELIABLE)
+"""Reliable, 5 s deep at 5 kHz: a recorder lagging by up to 5 s loses nothing."""
 
 NODE_PARAMS: dict[str, tuple[object, str]] = {
     "time_mode": ("lockstep", "lockstep (deterministic) or realtime (5 kHz wall clock)"),
@@ -338,14 +341,22 @@ class SimNode(Node):
 
 
 def main(args=None) -> int:
+    """Spin on rclpy's EventsExecutor (C++; several times less overhead per callback than
+    the SingleThreadedExecutor, which decides the lockstep rate); NCTF_EXECUTOR=single
+    selects the classic one."""
     rclpy.init(args=args)
     node = None
+    executor = (SingleThreadedExecutor() if os.environ.get("NCTF_EXECUTOR") == "single"
+                else EventsExecutor())
     try:
         node = SimNode()
-        rclpy.spin(node)
+        executor.add_node(node)
+        while rclpy.ok():  # spin_once in a loop: EventsExecutor.spin() misses SIGINT
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # SIGINT / SIGTERM: a normal way to stop
     finally:
+        executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -10,6 +10,7 @@ stepped through nctf_controller.runs.Run and fetched with controller/get_run.
 from __future__ import annotations
 
 import math
+import os
 import threading
 
 import numpy as np
@@ -17,7 +18,8 @@ import rclpy
 from nctf_msgs.msg import ControllerState, CurrentCommand, PositionReference, StageState
 from nctf_msgs.srv import GetRun, LoadNct, SetControllerMode, StartRun
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -27,7 +29,8 @@ from .runs import Run, RunSpec
 from .stage import ControlSetup
 
 NODE_NAME = "nctf_controller"
-STREAM_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+STREAM_QOS = QoSProfile(depth=25000, reliability=ReliabilityPolicy.RELIABLE)
+"""Reliable, 5 s deep at 5 kHz: a recorder lagging by up to 5 s loses nothing."""
 SAMPLE_PERIOD_S = 2e-4
 MAX_TRACES = 8  # finished run traces kept for get_run
 
@@ -327,14 +330,22 @@ class ControllerNode(Node):
 
 
 def main(args=None) -> int:
+    """Spin on rclpy's EventsExecutor (C++; several times less overhead per callback than
+    the SingleThreadedExecutor, which decides the lockstep rate); NCTF_EXECUTOR=single
+    selects the classic one."""
     rclpy.init(args=args)
     node = None
+    executor = (SingleThreadedExecutor() if os.environ.get("NCTF_EXECUTOR") == "single"
+                else EventsExecutor())
     try:
         node = ControllerNode()
-        rclpy.spin(node)
+        executor.add_node(node)
+        while rclpy.ok():  # spin_once in a loop: EventsExecutor.spin() misses SIGINT
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # SIGINT / SIGTERM: a normal way to stop
     finally:
+        executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -59,6 +59,12 @@ class ProcedureConfig:
     warm_up_duration_s: float = 40.0
     start_m: float = 5e-3
     band_m: float = 10e-9
+    stability_check: bool = True
+    """Run the Fig. 9 stability-limit check."""
+    steps: bool = True
+    """Run the Fig. 13 antiwindup comparison and the Fig. 15 step series."""
+    resolution: bool = True
+    """Run the Fig. 16 staircases and the warm-up between them."""
 
     def quick(self) -> ProcedureConfig:
         """The same pipeline with a reduced step series and Fig. 9 grid (for tests)."""
@@ -83,14 +89,14 @@ class ProcedureResults:
     open_loop: ex.OpenLoopResult
     ultimate: ex.UltimateGainResult
     compensators: list[Compensator]
-    fig9: list[ex.StabilityLimitPoint]
-    fig9_zeta_prac: list[float]
-    fig9_linear: list[float]
     fig11: dict[str, ex.StepResult]
-    fig13: dict[str, ex.StepResult]
-    fig15: dict[float, ex.StepResult]
-    fig16_cold: ex.StaircaseRun
-    fig16_warm: ex.StaircaseRun
+    fig9: list[ex.StabilityLimitPoint] = field(default_factory=list)
+    fig9_zeta_prac: list[float] = field(default_factory=list)
+    fig9_linear: list[float] = field(default_factory=list)
+    fig13: dict[str, ex.StepResult] = field(default_factory=dict)
+    fig15: dict[float, ex.StepResult] = field(default_factory=dict)
+    fig16_cold: ex.StaircaseRun | None = None
+    fig16_warm: ex.StaircaseRun | None = None
     warmth_after_warm_up: float | None = None
     log: list[str] = field(default_factory=list)
 
@@ -107,47 +113,47 @@ def run_procedure(
     nct, alpha, K = ol.nct, ol.alpha, ol.K
     progress(f"alpha {alpha:.0f} 1/s, K {K * 1e3:.1f} mm/(A s); ultimate-gain search", 0.05)
     ug = ex.ultimate_gain_search(stage, nct, step_m=cfg.kpu_step_m, start_m=cfg.start_m)
-    progress(f"KPu {ug.kpu / 1e3:.3f} A s/mm; Fig. 9 stability limits", 0.1)
-    zp, lin, fig9 = [], [], []
-    Am, Bm, Cm = macro_model(alpha, K)
-    for wt in cfg.fig9_omega_n_T:
-        z = zeta_prac(wt / T, ug.kpu, alpha, K)
-        zp.append(z)
-        lin.append(linear_zeta_limit(Am, Bm, Cm, T, alpha, K, wt, 1))
-        fig9.append(ex.stability_limit_search(stage, nct, K, wt, 0.5 * z, 5.0 * z,
-                                              start_m=cfg.start_m))
+    progress(f"KPu {ug.kpu / 1e3:.3f} A s/mm", 0.1)
     comps = design_compensators(ug.kpu, alpha, K, T, cfg.compensators_omega_n_T, cfg.margin)
+    res = ProcedureResults(cfg, ol, ug, comps, {})
+    if cfg.stability_check:
+        Am, Bm, Cm = macro_model(alpha, K)
+        for i, wt in enumerate(cfg.fig9_omega_n_T):
+            progress(f"Fig. 9 stability limit at omega_n T = {wt}",
+                     0.1 + 0.2 * i / len(cfg.fig9_omega_n_T))
+            z = zeta_prac(wt / T, ug.kpu, alpha, K)
+            res.fig9_zeta_prac.append(z)
+            res.fig9_linear.append(linear_zeta_limit(Am, Bm, Cm, T, alpha, K, wt, 1))
+            res.fig9.append(ex.stability_limit_search(stage, nct, K, wt, 0.5 * z, 5.0 * z,
+                                                      start_m=cfg.start_m))
     progress("Fig. 11 10 nm steps with A, B, C", 0.3)
-    fig11 = {
-        c.name: ex.step_test(stage, ex.nctf_setup(c, nct), cfg.resolution_step_m, 0.3,
-                             start_m=cfg.start_m, band_m=cfg.band_m)
-        for c in comps
-    }
+    for c in comps:
+        res.fig11[c.name] = ex.step_test(stage, ex.nctf_setup(c, nct), cfg.resolution_step_m,
+                                         0.3, start_m=cfg.start_m, band_m=cfg.band_m)
     C = comps[-1]
-    progress("Fig. 13 antiwindup on/off, 20 mm", 0.4)
-    fig13 = {
-        name: ex.step_test(stage, ex.nctf_setup(C, nct, aw), cfg.antiwindup_step_m,
-                           step_duration_s(cfg.antiwindup_step_m) + 0.6, start_m=cfg.start_m,
-                           band_m=cfg.band_m)
-        for name, aw in (("without", False), ("with", True))
-    }
-    fig15 = {}
-    for i, h in enumerate(cfg.step_heights_m):
-        progress(f"Fig. 15 step {h * 1e3:g} mm", 0.5 + 0.2 * i / len(cfg.step_heights_m))
-        fig15[h] = ex.step_test(stage, ex.nctf_setup(C, nct), h, step_duration_s(h),
-                                start_m=cfg.start_m, band_m=cfg.band_m)
-    progress("Fig. 16 5 nm staircase, cold", 0.7)
-    stair = dict(step_m=cfg.staircase_step_m, n_steps=cfg.staircase_steps,
-                 dwell_s=cfg.staircase_dwell_s, start_m=cfg.start_m)
-    cold = ex.staircase_test(stage, ex.nctf_setup(C, nct), **stair)
-    progress(f"warm-up {cfg.warm_up_duration_s:.0f} s", 0.75)
-    ex.warm_up_run(stage, ex.nctf_setup(C, nct), duration_s=cfg.warm_up_duration_s)
-    warmth = getattr(getattr(stage, "plant", None), "warmth", None)
-    progress("Fig. 16 5 nm staircase, warm", 0.95)
-    warm = ex.staircase_test(stage, ex.nctf_setup(C, nct), **stair)
+    if cfg.steps:
+        progress("Fig. 13 antiwindup on/off, 20 mm", 0.4)
+        for name, aw in (("without", False), ("with", True)):
+            res.fig13[name] = ex.step_test(
+                stage, ex.nctf_setup(C, nct, aw), cfg.antiwindup_step_m,
+                step_duration_s(cfg.antiwindup_step_m) + 0.6, start_m=cfg.start_m,
+                band_m=cfg.band_m)
+        for i, h in enumerate(cfg.step_heights_m):
+            progress(f"Fig. 15 step {_height(h)}", 0.5 + 0.2 * i / len(cfg.step_heights_m))
+            res.fig15[h] = ex.step_test(stage, ex.nctf_setup(C, nct), h, step_duration_s(h),
+                                        start_m=cfg.start_m, band_m=cfg.band_m)
+    if cfg.resolution:
+        progress("Fig. 16 5 nm staircase, cold", 0.7)
+        stair = dict(step_m=cfg.staircase_step_m, n_steps=cfg.staircase_steps,
+                     dwell_s=cfg.staircase_dwell_s, start_m=cfg.start_m)
+        res.fig16_cold = ex.staircase_test(stage, ex.nctf_setup(C, nct), **stair)
+        progress(f"warm-up {cfg.warm_up_duration_s:.0f} s", 0.75)
+        ex.warm_up_run(stage, ex.nctf_setup(C, nct), duration_s=cfg.warm_up_duration_s)
+        res.warmth_after_warm_up = getattr(getattr(stage, "plant", None), "warmth", None)
+        progress("Fig. 16 5 nm staircase, warm", 0.95)
+        res.fig16_warm = ex.staircase_test(stage, ex.nctf_setup(C, nct), **stair)
     progress("done", 1.0)
-    return ProcedureResults(cfg, ol, ug, comps, fig9, zp, lin, fig11, fig13, fig15, cold,
-                            warm, warmth)
+    return res
 
 
 # -- summaries ---------------------------------------------------------------------------
@@ -181,22 +187,24 @@ def paper_table(res: ProcedureResults) -> list[TableRow]:
                          "within 25%"))
     rows.append(TableRow("KPu [A s/mm] (1 um step)", "2.4", f"{kpu:.2f}",
                          within(kpu, 2.4, 0.25), "within 25%"))
-    gap = fig9_mean_gap(res)
-    above = all(p.zeta_limit > (lin if math.isfinite(lin) else 0.0)
-                for p, lin in zip(res.fig9, res.fig9_linear, strict=True))
-    rows.append(TableRow("Fig. 9 mean gap NCTF limit vs zeta_prac", "16% (Case 2)",
-                         f"{gap * 100:.0f}%", gap <= 0.2 and above,
-                         "<= 20% and above the linear limit"))
+    if res.fig9:
+        gap = fig9_mean_gap(res)
+        above = all(p.zeta_limit > (lin if math.isfinite(lin) else 0.0)
+                    for p, lin in zip(res.fig9, res.fig9_linear, strict=True))
+        rows.append(TableRow("Fig. 9 mean gap NCTF limit vs zeta_prac", "16% (Case 2)",
+                             f"{gap * 100:.0f}%", gap <= 0.2 and above,
+                             "<= 20% and above the linear limit"))
     rises = [res.fig11[c.name].metrics.rise_time_s or math.inf for c in res.compensators]
     rows.append(TableRow("Fig. 11 10 nm step rise time A/B/C [ms]", "improves A->C",
                          "/".join(f"{r * 1e3:.1f}" for r in rises),
                          rises[0] > rises[1] > rises[2], "decreasing A->C"))
-    no_aw, aw = res.fig13["without"].metrics, res.fig13["with"].metrics
-    rows.append(TableRow("Fig. 13 overshoot without antiwindup", "9.3%",
-                         f"{no_aw.overshoot * 100:.2f}%", no_aw.overshoot > 0.02,
-                         "several percent"))
-    rows.append(TableRow("Fig. 13 overshoot with antiwindup", "< 0.01%",
-                         f"{aw.overshoot * 100:.4f}%", aw.overshoot < 1e-4, "< 0.01%"))
+    if res.fig13:
+        no_aw, aw = res.fig13["without"].metrics, res.fig13["with"].metrics
+        rows.append(TableRow("Fig. 13 overshoot without antiwindup", "9.3%",
+                             f"{no_aw.overshoot * 100:.2f}%", no_aw.overshoot > 0.02,
+                             "several percent"))
+        rows.append(TableRow("Fig. 13 overshoot with antiwindup", "< 0.01%",
+                             f"{aw.overshoot * 100:.4f}%", aw.overshoot < 1e-4, "< 0.01%"))
     for h, r in res.fig15.items():
         m = r.metrics
         ok = m.settling_time_s is not None and abs(m.steady_state_error_m) < 10e-9
@@ -204,6 +212,8 @@ def paper_table(res: ProcedureResults) -> list[TableRow]:
                              f"{abs(m.steady_state_error_m) * 1e9:.1f} (settled "
                              f"{_ms(m.settling_time_s)})", ok, "settles within +/-10 nm"))
     for name, sc in (("cold", res.fig16_cold), ("warm", res.fig16_warm)):
+        if sc is None:
+            continue
         rr = sc.resolution
         rows.append(TableRow(f"Fig. 16 5 nm staircase, {name}", "resolved",
                              f"{sum(rr.resolved)}/{len(rr.resolved)} steps",

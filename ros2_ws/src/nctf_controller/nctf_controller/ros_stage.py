@@ -73,6 +73,7 @@ class RosStage:
         self._pos = float("nan")
         self._next_index = -1
         self._held = False
+        self._last_index = 0
         self._ids = itertools.count()
         self.group = ""  # the experiment the runs belong to, set by the tuner
 
@@ -149,20 +150,31 @@ class RosStage:
             raise StageError(f"run {run_id} ended after {rec.t_s.size} of {ref.size} samples: "
                              f"{rec.fault or 'stage restarted'}")
         self._pos = float(rec.laser_m[-1])
+        self._last_index = rec.start_index + rec.t_s.size
         return rec
+
+    def mark_group(self, kind: str, phase: str, result: dict, success: bool) -> None:
+        """Marker around a whole experiment (a group of runs), at the latest sim time."""
+        k = max(self._next_index, self._last_index)
+        self._marker(kind, f"{kind}-group", phase, {"group": kind}, result if phase == "stop"
+                     else None, success, k)
+
+    def _marker(self, kind: str, run_id: str, phase: str, params: dict,
+                result: dict | None, success: bool, k: int) -> None:
+        m = ExperimentMarker(experiment=kind, run_id=run_id, phase=phase,
+                             parameters_yaml=to_yaml(params),
+                             result_yaml="" if result is None else to_yaml(result),
+                             success=success)
+        t = k * SAMPLE_PERIOD_S
+        m.header.stamp.sec = int(t)
+        m.header.stamp.nanosec = int(round((t - int(t)) * 1e9)) % 1_000_000_000
+        self.pub_marker.publish(m)
 
     def observe(self, kind: str, params: dict, record: RunRecord, result: dict) -> None:
         """Mark the run in the bag: start and stop markers stamped with its sim times."""
         run_id = f"{kind}-{record.start_index}"
         p = {"start_index": record.start_index, "n_samples": int(record.t_s.size),
              "group": self.group, **params}
-        for phase, k, res_yaml in (("start", record.start_index, ""),
-                                   ("stop", record.start_index + record.t_s.size,
-                                    to_yaml(result))):
-            m = ExperimentMarker(experiment=kind, run_id=run_id, phase=phase,
-                                 parameters_yaml=to_yaml(p), result_yaml=res_yaml,
-                                 success=not record.fault)
-            t = k * SAMPLE_PERIOD_S
-            m.header.stamp.sec = int(t)
-            m.header.stamp.nanosec = int(round((t - int(t)) * 1e9)) % 1_000_000_000
-            self.pub_marker.publish(m)
+        end = record.start_index + record.t_s.size
+        self._marker(kind, run_id, "start", p, None, True, record.start_index)
+        self._marker(kind, run_id, "stop", p, result, not record.fault, end)

@@ -122,7 +122,9 @@ class TunerNode(Node):
             try:
                 bag = self._record_start(name)
                 self.stage.group = name
+                self.stage.mark_group(name, "start", {}, True)
                 result = fn(req, res)
+                self.stage.mark_group(name, "stop", result, True)
                 res.success = True
                 res.message = (f"{name} done in {time.monotonic() - t0:.1f} s"
                                + (f"; {res.message}" if res.message else ""))
@@ -132,6 +134,7 @@ class TunerNode(Node):
             except (ValueError, StageError, RuntimeError) as exc:
                 res.success, res.message = False, f"{name} refused or failed: {exc}"
                 self.get_logger().error(res.message)
+                self.stage.mark_group(name, "stop", {"error": str(exc)}, False)
                 self._make_safe()
             finally:
                 self._record_stop(bag)
@@ -318,8 +321,7 @@ class TunerNode(Node):
 
     def run_step(self, req: RunStep.Request, res: RunStep.Response) -> dict:
         setup = self._setup(req.compensator, req.antiwindup)
-        start = self._in_travel("start position", self.stage.position_m()
-                                if math.isfinite(self.stage.position_m()) else self._start_m())
+        start = self._in_travel("start_position_m", self._start_m())  # from rest, reproducible
         if req.relative:
             target = self._in_travel("target (start + step_m)",
                                      start + _finite("step_m", req.step_m))
@@ -376,8 +378,12 @@ class TunerNode(Node):
         return {"max_abs_error_m": res.max_abs_error_m, "rms_current_a": res.rms_current_a}
 
     def run_full_tuning(self, req: RunFullTuning.Request, res) -> dict:
+        if req.warm_up_first:
+            raise ValueError("warm_up_first is not supported: the warm-up needs a tuned "
+                             "controller; call run_warm_up after the tuning")
         cfg = ProcedureConfig()
-        changes = {}
+        changes = {"stability_check": bool(req.check_stability_limit),
+                   "steps": bool(req.run_steps), "resolution": bool(req.run_resolution_test)}
         if req.open_loop_current_a:
             changes["open_loop_current_a"] = _finite("open_loop_current_a",
                                                      req.open_loop_current_a, -6.0, 6.0)

@@ -1,0 +1,110 @@
+"""Issue 5: the tuner drives the stage through the graph and gets what the cores get.
+
+The graph (simulator, controller, tuner) runs as separate processes in lockstep on a
+private domain; the same procedure runs in-process on the same plant and seed. Lockstep
+is deterministic, so the results must be identical, not just close. Warm-up heating is
+off in both, because between runs the graph keeps stepping the (resting) stage while the
+in-process stage does not.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from graph_helpers import Graph
+from nctf_msgs.srv import (
+    FindUltimateGain,
+    ResetStage,
+    RunFullTuning,
+    RunOpenLoop,
+    RunStep,
+    SetControllerMode,
+)
+from ros_client import GraphClient
+
+from ballscrew_sim.plant import BallscrewPlant
+from nctf_controller import experiments as ex
+from nctf_controller.procedure import ProcedureConfig, run_procedure
+from nctf_controller.stage import InProcessStage
+
+pytestmark = pytest.mark.slow
+SEED = 3
+
+
+@pytest.fixture(scope="module")
+def graph():
+    with Graph("auto", nodes=("sim", "controller", "tuner"), time_mode="lockstep", seed=SEED,
+               sim_params={"warm_up_energy_j": 0.0}) as g:
+        client = GraphClient(g.domain)
+        try:
+            yield g, client
+        finally:
+            client.close()
+
+
+@pytest.fixture(scope="module")
+def tuned(graph):
+    _, client = graph
+    res = client.call(RunFullTuning, "tuner/run_full_tuning", RunFullTuning.Request(
+        check_stability_limit=False, run_steps=False, run_resolution_test=False))
+    assert res.success, res.message
+    return res
+
+
+@pytest.fixture(scope="module")
+def offline():
+    stage = InProcessStage(BallscrewPlant(seed=SEED, warm_up_energy_j=0.0))
+    cfg = ProcedureConfig(stability_check=False, steps=False, resolution=False)
+    return stage, run_procedure(stage, cfg)
+
+
+def test_full_tuning_through_graph_equals_in_process_core(tuned, offline):
+    _, res = offline
+    assert tuned.alpha_per_s == res.open_loop.alpha
+    assert tuned.k_m_per_a_s == res.open_loop.K
+    assert tuned.kpu_a_s_per_mm == res.ultimate.kpu / 1e3
+    assert tuned.kp_a_s_per_m == res.compensators[-1].kp
+    assert tuned.ki_a_per_m == res.compensators[-1].ki
+    assert tuned.chosen_compensator == "C"
+    assert math.isclose(tuned.kpu_a_s_per_mm, 2.4, rel_tol=0.25)
+
+
+def test_lockstep_step_through_graph_matches_in_process_sample_for_sample(graph, tuned,
+                                                                          offline):
+    _, client = graph
+    stage, res = offline
+    height = 10e-6
+    r = client.call(RunStep, "tuner/run_step", RunStep.Request(
+        relative=True, step_m=height, duration_s=0.3, antiwindup=True, compensator="C"))
+    assert r.success, r.message
+    local = ex.step_test(stage, ex.nctf_setup(res.compensators[-1], res.open_loop.nct),
+                         height, 0.3, start_m=5e-3)
+    assert np.array_equal(np.asarray(r.position_m), local.record.laser_m)
+    assert np.array_equal(np.asarray(r.current_a), local.record.current_a)
+    # and it is a good step: settles within +/-10 nm (issue 5)
+    assert r.settling_time_s > 0
+    assert abs(r.final_error_m) < 10e-9
+
+
+@pytest.mark.parametrize(("srv", "name", "request_kwargs", "reason"), [
+    (RunStep, "tuner/run_step", {"relative": True, "step_m": math.nan}, "step_m"),
+    (RunStep, "tuner/run_step", {"relative": False, "target_m": 0.06}, "target_m"),
+    (RunStep, "tuner/run_step", {"relative": True, "step_m": 1e-6, "duration_s": -1.0},
+     "duration_s"),
+    (RunOpenLoop, "tuner/run_open_loop", {"current_a": 7.0}, "current_a"),
+    (FindUltimateGain, "tuner/find_ultimate_gain",
+     {"kp_min_a_s_per_mm": 0.5, "kp_max_a_s_per_mm": math.inf}, "upper bound"),
+    (SetControllerMode, "controller/set_mode", {"mode": "turbo"}, "unknown mode"),
+    (ResetStage, "stage/reset", {"position_m": 0.07}, "travel"),
+])
+def test_bad_requests_are_refused_with_a_reason_and_the_graph_keeps_running(
+        graph, tuned, srv, name, request_kwargs, reason):
+    g, client = graph
+    res = client.call(srv, name, srv.Request(**request_kwargs), 60.0)
+    assert not res.success
+    assert reason in res.message
+    assert all(g.alive().values())
+    ok = client.call(ResetStage, "stage/reset", ResetStage.Request(position_m=5e-3))
+    assert ok.success
