@@ -23,6 +23,7 @@ from nctf_controller.procedure import (  # noqa: E402
     format_table,
     paper_table,
     run_procedure,
+    summarise,
 )
 from nctf_controller.stage import InProcessStage  # noqa: E402
 
@@ -48,7 +49,7 @@ def main() -> int:
     for p, z, lin in zip(res.fig9, res.fig9_zeta_prac, res.fig9_linear, strict=True):
         print(f"  {p.omega_n_T:5.2f}: {z:8.2f} {p.zeta_limit:8.2f} {lin:8.3f}")
     print()
-    rows = paper_table(res)
+    rows = paper_table(summarise(res))
     print(format_table(rows))
     print(f"\n{sum(r.meets for r in rows)}/{len(rows)} claims met in "
           f"{time.perf_counter() - t0:.0f} s")

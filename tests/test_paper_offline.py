@@ -10,7 +10,7 @@ import math
 
 import pytest
 from ballscrew_sim.plant import BallscrewPlant
-from nctf_controller.procedure import ProcedureConfig, fig9_mean_gap, run_procedure
+from nctf_controller.procedure import ProcedureConfig, fig9_mean_gap, run_procedure, summarise
 from nctf_controller.stage import InProcessStage
 
 
@@ -32,7 +32,7 @@ def test_ultimate_gain_search_finds_paper_kpu_with_1um_step(res):
 
 def test_fig9_nctf_limits_lie_near_zeta_prac_and_above_linear_limit(res):
     assert len(res.fig9) >= 5
-    assert fig9_mean_gap(res) <= 0.20
+    assert fig9_mean_gap(summarise(res).fig9) <= 0.20
     for p, lin in zip(res.fig9, res.fig9_linear, strict=True):
         assert math.isfinite(p.zeta_limit)
         if math.isfinite(lin):
@@ -66,3 +66,23 @@ def test_fig16_5nm_staircase_resolved_cold_and_warm_with_the_same_controller(res
     assert all(res.fig16_cold.resolution.resolved)
     assert all(res.fig16_warm.resolution.resolved)
     assert res.warmth_after_warm_up > 0.9
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "not reproduced: without antiwindup the 1.7 mm overshoot must come back before the "
+    "error first enters +/-10 nm (about 0.96 s against 0.48 s); the paper reports no "
+    "change"))
+def test_fig13_time_to_reach_10nm_is_about_unchanged_by_the_antiwindup(res):
+    ta = res.fig13["without"].metrics.reach_time_s
+    tb = res.fig13["with"].metrics.reach_time_s
+    assert ta is not None and tb is not None
+    assert abs(ta - tb) <= 0.2 * tb
+
+
+def test_paper_table_meets_every_claim_but_the_fig13_timing(res):
+    from nctf_controller.procedure import paper_table
+
+    rows = paper_table(summarise(res))
+    assert len(rows) == 17
+    assert [r.quantity for r in rows if not r.meets] == [
+        "Fig. 13 time to reach +/-10 nm without/with [ms]"]

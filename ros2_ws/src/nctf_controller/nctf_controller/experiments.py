@@ -309,15 +309,19 @@ def step_test(
     duration_s: float,
     start_m: float = 10e-3,
     band_m: float = 10e-9,
+    tag: str = "",
 ) -> StepResult:
-    """A step of `height_m` from rest at `start_m`; metrics as in Figs. 13-15."""
+    """A step of `height_m` from rest at `start_m`; metrics as in Figs. 13-15.
+
+    `tag` names the step in the bag's marker (e.g. "fig13:with") for the analysis."""
     rec = _step_trial(stage, setup, start_m, height_m, duration_s)
     if rec.fault:
         raise RuntimeError(f"step test ended in a stage fault: {rec.fault}")
     x0 = float(rec.laser_m[0])
     m = step_metrics(rec.t_s, rec.laser_m, x0, x0 + height_m, band_m=band_m)
     stage.observe("step", {"height_m": height_m, "x0_m": x0, "target_m": x0 + height_m,
-                           "band_m": band_m, **_setup_params(setup)}, rec, asdict(m))
+                           "band_m": band_m, "tag": tag, **_setup_params(setup)}, rec,
+                  asdict(m))
     return StepResult(rec, m, height_m)
 
 
@@ -344,6 +348,7 @@ def staircase_test(
     dwell_s: float = 0.2,
     settle_s: float = 0.2,
     start_m: float = 10e-3,
+    tag: str = "",
 ) -> StaircaseRun:
     """Fig. 16a: a staircase of `n_steps` references of `step_m` each, dwell `dwell_s`."""
     T = stage.sample_period_s
@@ -364,7 +369,7 @@ def staircase_test(
                                start_level=levels[0])
     stage.observe("staircase", {"step_m": step_m, "n_steps": n_steps, "dwell_s": dwell_s,
                                 "settle_s": settle_s, "levels_m": levels.tolist(),
-                                **_setup_params(setup)}, rec, asdict(res))
+                                "tag": tag, **_setup_params(setup)}, rec, asdict(res))
     return StaircaseRun(rec, step_m, step_times, levels, res)
 
 

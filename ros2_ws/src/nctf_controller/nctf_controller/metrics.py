@@ -41,6 +41,10 @@ class StepMetrics:
         Error at the last sample (m).
     steady_window_s : tuple of float
         (start, end) times of the steady-state window (s).
+    reach_time_s : float or None
+        Time from t[0] to the first sample with |error| <= band (s), whether or not it
+        stays there (the paper's "time to reduce the error to less than 10 nm", Fig. 13);
+        None if never.
     """
 
     step_m: float
@@ -53,6 +57,7 @@ class StepMetrics:
     steady_state_ptp_m: float
     final_error_m: float
     steady_window_s: tuple[float, float]
+    reach_time_s: float | None = None
 
 
 def _arrays(t, x) -> tuple[np.ndarray, np.ndarray]:
@@ -127,6 +132,8 @@ def step_metrics(
         settle = None
     else:
         settle = float(t[outside[-1] + 1] - t[0])
+    inside = np.flatnonzero(np.abs(err) <= band_m)
+    reach = float(t[inside[0]] - t[0]) if inside.size else None
     t_start = float(t[-1] - steady_fraction * (t[-1] - t[0]))
     w = err[t >= t_start]
     return StepMetrics(
@@ -140,6 +147,7 @@ def step_metrics(
         steady_state_ptp_m=float(np.ptp(w)),
         final_error_m=float(err[-1]),
         steady_window_s=(t_start, float(t[-1])),
+        reach_time_s=reach,
     )
 
 

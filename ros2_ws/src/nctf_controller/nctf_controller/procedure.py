@@ -6,7 +6,7 @@ check -> Fig. 11 10 nm steps -> Fig. 13 antiwindup comparison -> Fig. 15 step se
 -> Fig. 16 5 nm staircases cold and after warm-up.
 
 The tuner node's full-tuning service, the offline paper script and the tests all call
-`run_procedure`; `tuning_summary` and `paper_table` turn its results into plain data.
+`run_procedure`; `summarise` and `paper_table` turn its results into the paper table.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from .design import (
     macro_model,
     zeta_prac,
 )
+from .metrics import StaircaseResult, StepMetrics
 from .stage import Stage
 
 PAPER = {
@@ -129,7 +130,8 @@ def run_procedure(
     progress("Fig. 11 10 nm steps with A, B, C", 0.3)
     for c in comps:
         res.fig11[c.name] = ex.step_test(stage, ex.nctf_setup(c, nct), cfg.resolution_step_m,
-                                         0.3, start_m=cfg.start_m, band_m=cfg.band_m)
+                                         0.3, start_m=cfg.start_m, band_m=cfg.band_m,
+                                         tag=f"fig11:{c.name}")
     C = comps[-1]
     if cfg.steps:
         progress("Fig. 13 antiwindup on/off, 20 mm", 0.4)
@@ -137,30 +139,63 @@ def run_procedure(
             res.fig13[name] = ex.step_test(
                 stage, ex.nctf_setup(C, nct, aw), cfg.antiwindup_step_m,
                 step_duration_s(cfg.antiwindup_step_m) + 0.6, start_m=cfg.start_m,
-                band_m=cfg.band_m)
+                band_m=cfg.band_m, tag=f"fig13:{name}")
         for i, h in enumerate(cfg.step_heights_m):
             progress(f"Fig. 15 step {_height(h)}", 0.5 + 0.2 * i / len(cfg.step_heights_m))
             res.fig15[h] = ex.step_test(stage, ex.nctf_setup(C, nct), h, step_duration_s(h),
-                                        start_m=cfg.start_m, band_m=cfg.band_m)
+                                        start_m=cfg.start_m, band_m=cfg.band_m, tag="fig15")
     if cfg.resolution:
         progress("Fig. 16 5 nm staircase, cold", 0.7)
         stair = dict(step_m=cfg.staircase_step_m, n_steps=cfg.staircase_steps,
                      dwell_s=cfg.staircase_dwell_s, start_m=cfg.start_m)
-        res.fig16_cold = ex.staircase_test(stage, ex.nctf_setup(C, nct), **stair)
+        res.fig16_cold = ex.staircase_test(stage, ex.nctf_setup(C, nct), **stair,
+                                           tag="fig16:cold")
         progress(f"warm-up {cfg.warm_up_duration_s:.0f} s", 0.75)
         ex.warm_up_run(stage, ex.nctf_setup(C, nct), duration_s=cfg.warm_up_duration_s)
         res.warmth_after_warm_up = getattr(getattr(stage, "plant", None), "warmth", None)
         progress("Fig. 16 5 nm staircase, warm", 0.95)
-        res.fig16_warm = ex.staircase_test(stage, ex.nctf_setup(C, nct), **stair)
+        res.fig16_warm = ex.staircase_test(stage, ex.nctf_setup(C, nct), **stair,
+                                           tag="fig16:warm")
     progress("done", 1.0)
     return res
 
 
 # -- summaries ---------------------------------------------------------------------------
-def fig9_mean_gap(res: ProcedureResults) -> float:
+@dataclass
+class PaperSummary:
+    """What the paper table needs, from a live run or rebuilt from a bag (SI units)."""
+
+    alpha: float
+    K: float
+    kpu: float
+    fig9: list[tuple[float, float, float, float]] = field(default_factory=list)
+    """(omega_n T, NCTF zeta limit, zeta_prac, linear zeta limit) per point."""
+    fig11: list[tuple[str, StepMetrics]] = field(default_factory=list)
+    """(compensator name, 10 nm step metrics), A to C."""
+    fig13: dict[str, StepMetrics] = field(default_factory=dict)
+    """"without" / "with" antiwindup, 20 mm step."""
+    fig15: dict[float, StepMetrics] = field(default_factory=dict)
+    fig16: dict[str, StaircaseResult] = field(default_factory=dict)
+    """"cold" / "warm" 5 nm staircase."""
+
+
+def summarise(res: ProcedureResults) -> PaperSummary:
+    """The live procedure's results as a PaperSummary."""
+    return PaperSummary(
+        alpha=res.open_loop.alpha, K=res.open_loop.K, kpu=res.ultimate.kpu,
+        fig9=[(p.omega_n_T, p.zeta_limit, z, lin) for p, z, lin in
+              zip(res.fig9, res.fig9_zeta_prac, res.fig9_linear, strict=True)],
+        fig11=[(c.name, res.fig11[c.name].metrics) for c in res.compensators],
+        fig13={k: r.metrics for k, r in res.fig13.items()},
+        fig15={h: r.metrics for h, r in res.fig15.items()},
+        fig16={k: sc.resolution for k, sc in (("cold", res.fig16_cold),
+                                              ("warm", res.fig16_warm)) if sc is not None},
+    )
+
+
+def fig9_mean_gap(points: list[tuple[float, float, float, float]]) -> float:
     """Mean relative gap |zeta_limit - zeta_prac| / zeta_prac over the Fig. 9 points."""
-    gaps = [abs(p.zeta_limit - z) / z for p, z in zip(res.fig9, res.fig9_zeta_prac, strict=True)
-            if math.isfinite(p.zeta_limit)]
+    gaps = [abs(zl - zp) / zp for _, zl, zp, _ in points if math.isfinite(zl)]
     return float(np.mean(gaps)) if gaps else math.nan
 
 
@@ -173,10 +208,10 @@ class TableRow:
     claim: str
 
 
-def paper_table(res: ProcedureResults) -> list[TableRow]:
+def paper_table(s: PaperSummary) -> list[TableRow]:
     """Paper versus emulation, each row with the claim it checks."""
     rows: list[TableRow] = []
-    alpha, K, kpu = res.open_loop.alpha, res.open_loop.K * 1e3, res.ultimate.kpu / 1e3
+    alpha, K, kpu = s.alpha, s.K * 1e3, s.kpu / 1e3
 
     def within(v: float, ref: float, tol: float) -> bool:
         return abs(v - ref) <= tol * ref
@@ -187,34 +222,37 @@ def paper_table(res: ProcedureResults) -> list[TableRow]:
                          "within 25%"))
     rows.append(TableRow("KPu [A s/mm] (1 um step)", "2.4", f"{kpu:.2f}",
                          within(kpu, 2.4, 0.25), "within 25%"))
-    if res.fig9:
-        gap = fig9_mean_gap(res)
-        above = all(p.zeta_limit > (lin if math.isfinite(lin) else 0.0)
-                    for p, lin in zip(res.fig9, res.fig9_linear, strict=True))
+    if s.fig9:
+        gap = fig9_mean_gap(s.fig9)
+        above = all(zl > (lin if math.isfinite(lin) else 0.0) for _, zl, _, lin in s.fig9)
         rows.append(TableRow("Fig. 9 mean gap NCTF limit vs zeta_prac", "16% (Case 2)",
                              f"{gap * 100:.0f}%", gap <= 0.2 and above,
                              "<= 20% and above the linear limit"))
-    rises = [res.fig11[c.name].metrics.rise_time_s or math.inf for c in res.compensators]
-    rows.append(TableRow("Fig. 11 10 nm step rise time A/B/C [ms]", "improves A->C",
-                         "/".join(f"{r * 1e3:.1f}" for r in rises),
-                         rises[0] > rises[1] > rises[2], "decreasing A->C"))
-    if res.fig13:
-        no_aw, aw = res.fig13["without"].metrics, res.fig13["with"].metrics
+    if s.fig11:
+        rises = [m.rise_time_s or math.inf for _, m in s.fig11]
+        names = "/".join(n for n, _ in s.fig11)
+        rows.append(TableRow(f"Fig. 11 10 nm step rise time {names} [ms]", "improves A->C",
+                             "/".join(f"{r * 1e3:.1f}" for r in rises),
+                             all(a > b for a, b in zip(rises, rises[1:], strict=False)),
+                             "decreasing A->C"))
+    if s.fig13:
+        no_aw, aw = s.fig13["without"], s.fig13["with"]
         rows.append(TableRow("Fig. 13 overshoot without antiwindup", "9.3%",
                              f"{no_aw.overshoot * 100:.2f}%", no_aw.overshoot > 0.02,
                              "several percent"))
         rows.append(TableRow("Fig. 13 overshoot with antiwindup", "< 0.01%",
                              f"{aw.overshoot * 100:.4f}%", aw.overshoot < 1e-4, "< 0.01%"))
-    for h, r in res.fig15.items():
-        m = r.metrics
+        ta, tb = no_aw.reach_time_s, aw.reach_time_s
+        rows.append(TableRow("Fig. 13 time to reach +/-10 nm without/with [ms]", "unchanged",
+                             f"{_ms(ta)} / {_ms(tb)}",
+                             ta is not None and tb is not None and abs(ta - tb) <= 0.2 * tb,
+                             "within 20%"))
+    for h, m in s.fig15.items():
         ok = m.settling_time_s is not None and abs(m.steady_state_error_m) < 10e-9
         rows.append(TableRow(f"Fig. 15 step {_height(h)}: |steady error| [nm]", "< 10",
-                             f"{abs(m.steady_state_error_m) * 1e9:.1f} (settled "
-                             f"{_ms(m.settling_time_s)})", ok, "settles within +/-10 nm"))
-    for name, sc in (("cold", res.fig16_cold), ("warm", res.fig16_warm)):
-        if sc is None:
-            continue
-        rr = sc.resolution
+                             f"{abs(m.steady_state_error_m) * 1e9:.1f} (settled in "
+                             f"{_ms(m.settling_time_s)} ms)", ok, "settles within +/-10 nm"))
+    for name, rr in s.fig16.items():
         rows.append(TableRow(f"Fig. 16 5 nm staircase, {name}", "resolved",
                              f"{sum(rr.resolved)}/{len(rr.resolved)} steps",
                              all(rr.resolved), "every 5 nm step resolved"))
@@ -226,7 +264,7 @@ def _height(h: float) -> str:
 
 
 def _ms(t: float | None) -> str:
-    return "never" if t is None else f"in {t * 1e3:.0f} ms"
+    return "never" if t is None else f"{t * 1e3:.0f}"
 
 
 def format_table(rows: list[TableRow]) -> str:

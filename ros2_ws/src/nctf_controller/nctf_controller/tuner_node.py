@@ -42,7 +42,13 @@ from rclpy.node import Node
 from . import experiments as ex
 from .design import Compensator, design_compensators, zeta_prac
 from .nct import Nct
-from .procedure import ProcedureConfig, paper_table, run_procedure, step_duration_s
+from .procedure import (
+    ProcedureConfig,
+    paper_table,
+    run_procedure,
+    step_duration_s,
+    summarise,
+)
 from .ros_stage import RosStage, StageError, to_yaml
 from .stage import ControlSetup
 
@@ -416,7 +422,7 @@ class TunerNode(Node):
         res.step_final_error_m = [r.metrics.final_error_m for r in result.fig15.values()]
         res.step_settling_time_s = [-1.0 if r.metrics.settling_time_s is None
                                     else r.metrics.settling_time_s for r in result.fig15.values()]
-        table = [asdict(r) for r in paper_table(result)]
+        table = [asdict(r) for r in paper_table(summarise(result))]
         summary = {"alpha_per_s": ol.alpha, "k_m_per_a_s": ol.K,
                    "kpu_a_s_per_m": result.ultimate.kpu,
                    "compensators": [asdict(c) for c in comps], "paper_table": table,
