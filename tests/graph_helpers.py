@@ -100,7 +100,10 @@ class RosProcess:
 
     def __init__(self, cmd: list[str], env: Mapping[str, str], log: Path,
                  deadline_s: float = 120.0) -> None:
-        self.cmd = ["timeout", "-s", "KILL", str(int(deadline_s)), *cmd]
+        # --foreground: `timeout` passes a signal on to the command only; without it, it
+        # also signals its whole process group, so the node would get each SIGINT twice
+        # (the second one lands in its shutdown as a KeyboardInterrupt).
+        self.cmd = ["timeout", "--foreground", "-s", "KILL", str(int(deadline_s)), *cmd]
         self.env = dict(env)
         self.log = log
         self.proc: subprocess.Popen[bytes] | None = None

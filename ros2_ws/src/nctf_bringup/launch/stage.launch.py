@@ -24,7 +24,7 @@ ARGS = {
     "seed": ("0", "the simulator's laser noise seed"),
     "record": ("false", "also start the recorder node (recorder/start, recorder/stop)"),
     "params_file": ("", "extra ROS parameter YAML for every node, applied last"),
-    "stage_params": ("", "stage parameter YAML; '' : config/stage_table1.yaml"),
+    "stage_params": ("", "stage parameter YAML; '': config/stage_table1.yaml"),
     "controller_params": ("", "controller parameter YAML; '': config/controller.yaml"),
     "tuner_params": ("", "tuner parameter YAML; '': config/tuner.yaml"),
     "log_level": ("info", "log level of every node"),
