@@ -22,7 +22,7 @@ from nctf_msgs.srv import (
     RunStep,
     SetControllerMode,
 )
-from ros_client import GraphClient
+from nctf_bringup.client import GraphClient
 
 from ballscrew_sim.plant import BallscrewPlant
 from nctf_controller import experiments as ex

@@ -135,7 +135,7 @@ class TunerNode(Node):
                 res.message = (f"{name} done in {time.monotonic() - t0:.1f} s"
                                + (f"; {res.message}" if res.message else ""))
                 if hasattr(res, "result_file"):
-                    res.result_file = self._save(name, result)
+                    res.result_file = self._save(name, result, getattr(req, "output_dir", ""))
                 self.get_logger().info(f"{res.message}\n{to_yaml(result)}")
             except (ValueError, StageError, RuntimeError) as exc:
                 res.success, res.message = False, f"{name} refused or failed: {exc}"
@@ -151,8 +151,8 @@ class TunerNode(Node):
 
         return handler
 
-    def _save(self, name: str, result: dict) -> str:
-        out = Path(self.get_parameter("results_dir").value)
+    def _save(self, name: str, result: dict, output_dir: str = "") -> str:
+        out = Path(output_dir or self.get_parameter("results_dir").value)
         out.mkdir(parents=True, exist_ok=True)
         path = out / f"{time.strftime('%Y%m%d-%H%M%S')}-{name}.yaml"
         path.write_text(to_yaml(result))
@@ -406,6 +406,12 @@ class TunerNode(Node):
                                                       for w in req.omega_n_t)
         if req.margin:
             changes["margin"] = _finite("margin", req.margin, 0.0, 0.99)
+        if len(req.stability_omega_n_t):
+            changes["fig9_omega_n_T"] = tuple(_finite("stability_omega_n_t", w, 1e-4, 2.0)
+                                              for w in req.stability_omega_n_t)
+        if req.warm_up_duration_s:
+            changes["warm_up_duration_s"] = _finite("warm_up_duration_s",
+                                                    req.warm_up_duration_s, 0.01, 600.0)
         if len(req.step_heights_m):
             changes["step_heights_m"] = tuple(
                 _finite("step height", h, 1e-9, 40e-3) for h in req.step_heights_m)

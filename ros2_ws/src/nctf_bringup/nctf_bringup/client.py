@@ -1,4 +1,4 @@
-"""A service client for graph tests: its own rclpy context on the graph's domain."""
+"""A service client for scripts and tests: its own rclpy context on the graph's domain."""
 
 from __future__ import annotations
 
@@ -32,6 +32,10 @@ class GraphClient:
             return future.result()
         finally:
             self.node.destroy_client(client)
+
+    def subscribe(self, msg_type, topic: str, callback, depth: int = 100) -> None:
+        """Callbacks run while call() waits (e.g. the tuner's progress)."""
+        self.node.create_subscription(msg_type, topic, callback, depth)
 
     def close(self) -> None:
         self.executor.shutdown()
