@@ -97,8 +97,9 @@ def print_response(res, args: argparse.Namespace) -> int:
         import yaml
 
         for k, v in summarise(data, args.full).items():  # short lists on one line
+            flow = None if isinstance(v, list) else False
             print(yaml.safe_dump({k: v}, sort_keys=False, width=100,
-                                 default_flow_style=None).rstrip())
+                                 default_flow_style=flow).rstrip())
         if report_yaml and args.full:
             print("report:\n" + "\n".join("  " + ln for ln in report_yaml.splitlines()))
     return 0 if data.get("success", True) else 1
@@ -392,7 +393,8 @@ def parser() -> argparse.ArgumentParser:
                     help="deadline for the answer (s); each command has its own default")
     ap.add_argument("--wait", type=float, default=5.0,
                     help="how long to look for the service / nodes (s, default 5)")
-    ap.add_argument("--full", action="store_true", help="print every value of the curves")
+    ap.add_argument("--full", action="store_true",
+                    help="print every value of the curves (and tune's full report)")
     ap.add_argument("--json", action="store_true", help="print the whole response as JSON")
     ap.add_argument("--quiet", action="store_true", help="no tuner progress lines")
     sub = ap.add_subparsers(dest="command", required=True)
