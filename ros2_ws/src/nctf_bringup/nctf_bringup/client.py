@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import time
+from collections.abc import Callable
 
 import rclpy
 from rclpy.context import Context
@@ -20,15 +22,32 @@ class GraphClient:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
-    def call(self, srv_type, name: str, request, timeout_s: float = 300.0):
+    def call(self, srv_type, name: str, request, timeout_s: float = 300.0,
+             poll: Callable[[], bool] | None = None, grace_s: float = 10.0):
+        """The service's response, or None if `poll()` (called twice a second while
+        waiting) said the work is done and no response came within `grace_s` after.
+
+        The poll is for long calls: under heavy load a DDS service response can be lost,
+        and a caller that can see the result by other means (a file) should not hang.
+        """
         client = self.node.create_client(srv_type, name)
         try:
             if not client.wait_for_service(timeout_sec=30.0):
                 raise TimeoutError(f"service {name} not available")
             future = client.call_async(request)
-            self.executor.spin_until_future_complete(future, timeout_sec=timeout_s)
-            if not future.done():
-                raise TimeoutError(f"{name} gave no answer in {timeout_s} s")
+            deadline = time.monotonic() + timeout_s
+            done_at = None
+            while not future.done():
+                if not self.context.ok():  # SIGINT shut the context down
+                    raise KeyboardInterrupt
+                now = time.monotonic()
+                if now > deadline:
+                    raise TimeoutError(f"{name} gave no answer in {timeout_s} s")
+                if done_at is not None and now > done_at + grace_s:
+                    return None
+                self.executor.spin_once(timeout_sec=0.5 if poll else 1.0)
+                if poll is not None and done_at is None and poll():
+                    done_at = time.monotonic()
             return future.result()
         finally:
             self.node.destroy_client(client)

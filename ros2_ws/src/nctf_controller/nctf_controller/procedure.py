@@ -73,9 +73,9 @@ class ProcedureConfig:
 
         return replace(
             self,
-            fig9_omega_n_T=(0.02, 0.05, 0.1, 0.2, 0.3),
-            step_heights_m=(100e-9, 10e-6, 1e-3, 20e-3),
-            warm_up_duration_s=10.0,
+            fig9_omega_n_T=(0.02, 0.1, 0.3),
+            step_heights_m=(100e-9, 1e-3, 20e-3),
+            warm_up_duration_s=5.0,
         )
 
 
