@@ -112,7 +112,7 @@ def test_installed_sim_node_starts_a_node_visible_from_another_process(
             assert json.loads(probe.stdout.strip().splitlines()[-1])["found"] == "ballscrew_sim"
             code = sim.stop()
         assert code == 0, f"sim_node did not stop cleanly on SIGINT: {sim.output()}"
-        assert "ballscrew_sim started" in sim.output()
+        assert "[ballscrew_sim]: ballscrew_sim up" in sim.output()
 
 
 def test_broken_interface_definition_fails_the_build_with_colcons_error(tmp_path):
