@@ -211,18 +211,10 @@ def ultimate_gain_search(
 
     if unstable(kp_start):
         raise RuntimeError(f"kp_start {kp_start} A s/m already oscillates; lower it")
-    lo, hi = kp_start, kp_start * 1.5
-    while not unstable(min(hi, kp_max)):
-        if hi >= kp_max:
-            raise RuntimeError(f"no sustained oscillation up to kp_max = {kp_max} A s/m")
-        lo, hi = hi, hi * 1.5
-    hi = min(hi, kp_max)
-    while hi / lo - 1.0 > rel_tol and hi - lo > abs_tol:
-        mid = math.sqrt(lo * hi)
-        if unstable(mid):
-            hi = mid
-        else:
-            lo = mid
+    bracket = _bracket_up(unstable, kp_start, kp_max)
+    if bracket is None:
+        raise RuntimeError(f"no sustained oscillation up to kp_max = {kp_max} A s/m")
+    lo, hi = _bisect(unstable, *bracket, rel_tol, abs_tol)
     progress(f"KPu = {hi / 1e3:.3f} A s/mm", 1.0)
     return UltimateGainResult(hi, lo, step_m, trials, last_bad[0] if last_bad else None)
 
@@ -264,28 +256,46 @@ def stability_limit_search(
                                           "step_m": step_m}, rec, asdict(verdict))
         return bool(rec.fault) or verdict.sustained
 
-    lo = zeta_start
-    if unstable(lo):
+    if unstable(zeta_start):
         # Already unstable: walk down (the limit may lie below the expected start).
+        hi, lo = zeta_start, zeta_start / 1.5
         while unstable(lo):
-            lo /= 1.5
+            hi, lo = lo, lo / 1.5
             if lo < 1e-3:
-                return StabilityLimitPoint(omega_n_T, lo, 0.0)
-        hi = lo * 1.5
+                return StabilityLimitPoint(omega_n_T, hi, 0.0)
     else:
-        hi = lo * 1.5
-        while not unstable(min(hi, zeta_max)):
-            if hi >= zeta_max:
-                return StabilityLimitPoint(omega_n_T, math.inf, zeta_max)
-            lo, hi = hi, hi * 1.5
-        hi = min(hi, zeta_max)
-    while hi / lo - 1.0 > rel_tol:
+        bracket = _bracket_up(unstable, zeta_start, zeta_max)
+        if bracket is None:
+            return StabilityLimitPoint(omega_n_T, math.inf, zeta_max)
+        lo, hi = bracket
+    lo, hi = _bisect(unstable, lo, hi, rel_tol)
+    return StabilityLimitPoint(omega_n_T, hi, lo)
+
+
+def _bracket_up(unstable: Callable[[float], bool], start: float, top: float,
+                factor: float = 1.5) -> tuple[float, float] | None:
+    """(stable, unstable) values around the boundary, raising a stable `start` by
+    `factor` up to `top`; None if still stable at `top`."""
+    lo = start
+    while True:
+        hi = min(lo * factor, top)
+        if unstable(hi):
+            return lo, hi
+        if hi >= top:
+            return None
+        lo = hi
+
+
+def _bisect(unstable: Callable[[float], bool], lo: float, hi: float, rel_tol: float,
+            abs_tol: float = 0.0) -> tuple[float, float]:
+    """Geometric bisection of a stable `lo` and an unstable `hi` down to the tolerance."""
+    while hi / lo - 1.0 > rel_tol and hi - lo > abs_tol:
         mid = math.sqrt(lo * hi)
         if unstable(mid):
             hi = mid
         else:
             lo = mid
-    return StabilityLimitPoint(omega_n_T, hi, lo)
+    return lo, hi
 
 
 # -- step, staircase and warm-up tests ---------------------------------------------------
