@@ -4,7 +4,7 @@
 # same sample_index.
 
 std_msgs/Header header        # stamp: sim time of sample k (s); frame_id: "" (unused)
-uint64 sample_index           # k: samples since the last reset (0 at reset)
+uint64 sample_index           # k: samples since the simulator started; never resets
 
 float64 position_m            # laser interferometer reading of the table (m): true position
                               # plus sensor noise, quantised to the laser resolution
