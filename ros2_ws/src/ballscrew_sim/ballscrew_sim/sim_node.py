@@ -4,17 +4,28 @@ Publishes stage/state and stage/truth every sample, /clock (decimated) and
 stage/timing; takes stage/current_command. Two time modes:
 - lockstep: sample k is published, the command answering k is awaited, then one period
   is integrated. Event-driven (each command callback steps once), deterministic.
-- realtime: a 5 kHz wall-clock loop holds the last command (zero-order hold), counts
-  late and missing commands, and a watchdog drops the current to 0 after
-  `watchdog_samples` samples without a fresh command.
+  If no command comes for `lockstep_resend_s`, the stage holds (does not move), counts
+  a missing command, logs, publishes stage/timing and resends the sample.
+- realtime: 5 kHz wall-clock ticks in the executor's own thread (no second Python
+  thread fighting for the GIL) hold the last command (zero-order hold). Tick j applies
+  the command answering sample j-1 (one sample of computation delay): one that is not
+  there at tick j counts as missing at that tick, and if it comes later, as late. A
+  watchdog drops the current to 0 A once `watchdog_samples` ticks passed without a
+  fresh command (documented in docs/faults.md).
 Sample index and sim time never go backwards: a reset moves the table, not the clock.
 Physical parameters (Table 1, friction, sensors) take effect at the next reset.
+
+The per-sample messages (stage/state, stage/truth) are packed straight into CDR bytes
+and commands are taken as raw CDR (`cdr_*` below, checked against rclpy's serializer in
+tests/test_fast_cdr.py): building and converting rclpy message objects was a third of
+the simulator's time per sample.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import struct
 import threading
 import time
 
@@ -27,6 +38,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
@@ -36,6 +48,10 @@ from .plant import BallscrewPlant
 NODE_NAME = "ballscrew_sim"
 STREAM_QOS = QoSProfile(depth=25000, reliability=ReliabilityPolicy.RELIABLE)
 """Reliable, 5 s deep at 5 kHz: a recorder lagging by up to 5 s loses nothing."""
+LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+"""The control loop's own subscription: only the newest sample/command matters. In
+lockstep one is in flight at a time anyway; in realtime a reader that fell behind
+answers the newest sample instead of working through a backlog of stale ones."""
 
 NODE_PARAMS: dict[str, tuple[object, str]] = {
     "time_mode": ("lockstep", "lockstep (deterministic) or realtime (5 kHz wall clock)"),
@@ -45,15 +61,79 @@ NODE_PARAMS: dict[str, tuple[object, str]] = {
     "warm_up_energy_j": (300.0, "friction energy that warms the stage by 1-1/e (J); 0 off"),
     "watchdog_samples": (50, "realtime: samples without a command before current -> 0"),
     "clock_every": (5, "publish /clock every N samples (5: 1 kHz)"),
-    "publish_truth": (True, "publish stage/truth (ground truth for analysis) every sample"),
+    "publish_truth": (True, "publish stage/truth (ground truth for analysis)"),
+    "truth_every": (1, "publish stage/truth every N samples (1: every sample)"),
     "stats_every": (500, "publish stage/timing every N samples"),
     "lockstep_resend_s": (0.5, "lockstep: republish the waiting sample after this wall time"),
 }
 
 
+_INT_PARAMS = ("watchdog_samples", "clock_every", "stats_every", "truth_every")
+
+
 def _stamp(t_s: float) -> Time:
+    sec, nsec = _sec_nsec(t_s)
+    return Time(sec=sec, nanosec=nsec)
+
+
+def _sec_nsec(t_s: float) -> tuple[int, int]:
     sec = math.floor(t_s)
-    return Time(sec=int(sec), nanosec=int(round((t_s - sec) * 1e9)) % 1_000_000_000)
+    return int(sec), int(round((t_s - sec) * 1e9)) % 1_000_000_000
+
+
+# -- CDR (little endian, XCDR1 as Fast DDS writes it) -----------------------------------
+# Offsets are from the end of the 4-byte encapsulation header. Header: stamp (int32 sec,
+# uint32 nanosec), frame_id "" (uint32 length 1, NUL), padding to 16.
+_ENCAP = b"\x00\x01\x00\x00"
+_STATE = struct.Struct("<4siIIB3xQdqd??2xI")   # ... fault length, then fault + NUL
+_TRUTH = struct.Struct("<4siIIB3xQ10dI")       # ... friction_condition length, text + NUL
+_CMD_HEAD = struct.Struct("<4siII")             # encapsulation, stamp, frame_id length
+_CMD_TAIL = struct.Struct("<Qd")
+
+
+def cdr_state(sec: int, nsec: int, k: int, pos: float, enc: int, cur: float, sat: bool,
+              limit: bool, fault: str) -> bytes:
+    """nctf_msgs/StageState as CDR bytes."""
+    f = fault.encode()
+    return _STATE.pack(_ENCAP, sec, nsec, 1, 0, k, pos, enc, cur, sat, limit,
+                       len(f) + 1) + f + b"\0"
+
+
+def cdr_truth(sec: int, nsec: int, k: int, values: tuple[float, ...], condition: str
+              ) -> bytes:
+    """nctf_msgs/StageTruth as CDR bytes; values in the order of the .msg's float64s."""
+    c = condition.encode()
+    return _TRUTH.pack(_ENCAP, sec, nsec, 1, 0, k, *values, len(c) + 1) + c + b"\0"
+
+
+def cdr_command(data: bytes) -> tuple[int, float] | None:
+    """(sample_index, current_a) of a CurrentCommand in CDR; None if not little-endian
+    CDR (then the caller deserialises it the slow way)."""
+    if data[1] != 1:
+        return None
+    _, _, _, n = _CMD_HEAD.unpack_from(data)
+    off = 12 + n
+    off += -off % 8
+    return _CMD_TAIL.unpack_from(data, 4 + off)
+
+
+def _trial(params: StageParams) -> None:
+    """Raise ValueError if a plant with these (valid, but maybe extreme) parameters cannot
+    run: build it, read and step it once at mid travel. Found by fuzzing: e.g. a laser
+    resolution of 5e-324 m overflows the count."""
+    try:
+        plant = BallscrewPlant(params, seed=0)
+        plant.reset(0.5 * (params.travel_min_m + params.travel_max_m))
+        plant.sample()
+        plant.step(0.0)
+        x = plant.sample()
+        # and its messages can be written for a long run (10^9 samples: 2.3 days at 5 kHz)
+        sec, nsec = _sec_nsec(1e9 * params.sample_period_s)
+        cdr_state(sec, nsec, 10**9, x.laser_m, x.encoder_count, x.current_a, x.saturated,
+                  False, "")
+    except (ArithmeticError, ValueError, struct.error) as exc:
+        raise ValueError(f"these stage parameters give a plant that cannot run: "
+                         f"{exc or repr(exc)}") from exc
 
 
 class SimNode(Node):
@@ -79,7 +159,7 @@ class SimNode(Node):
         self.pub_clock = self.create_publisher(Clock, "/clock", 10)
         self.pub_timing = self.create_publisher(TimingStats, "stage/timing", 10)
         self.create_subscription(CurrentCommand, "stage/current_command", self._on_command,
-                                 STREAM_QOS)
+                                 LATEST_QOS, raw=True)
         self.create_service(ResetStage, "stage/reset", self._on_reset)
         self.create_service(Trigger, "stage/release", self._on_release)
         self.create_service(SetFrictionCondition, "stage/set_friction", self._on_friction)
@@ -95,17 +175,17 @@ class SimNode(Node):
         self._sent_wall = time.perf_counter()
         self._stats_wall = (time.perf_counter(), 0)
         self._latest_cmd: tuple[int, float] | None = None
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._rt_since_cmd = 0  # realtime: ticks since the last fresh command
+        self._rt_last_seen = -1
+        self._rt_taken_tick = -1  # realtime: the tick (= sample it made) that took it
+        self.next_tick = time.perf_counter()
+        self._truth_every = int(self.cfg["truth_every"])
         self.get_logger().info(
             f"ballscrew_sim up: {mode}, friction {self._condition}, "
             f"x0 {self.plant.sample().x_m * 1e3:.3f} mm, seed {self.plant.seed}")
         if self.lockstep:
             self.create_timer(0.1, self._lockstep_watch)
             self._publish_sample()
-        else:
-            self._thread = threading.Thread(target=self._realtime_loop, daemon=True)
-            self._thread.start()
 
     # -- parameters -----------------------------------------------------------------
     def _stage_values(self, overrides: dict | None = None) -> dict[str, float]:
@@ -119,18 +199,30 @@ class SimNode(Node):
         try:
             stage = {k: v for k, v in changes.items() if k in flat_params(StageParams())}
             if stage:
-                from_flat(self._stage_values(stage))
+                _trial(from_flat(self._stage_values(stage)))
             if "friction_condition" in changes:
                 friction_condition(StageParams(), str(changes["friction_condition"]))
             if "time_mode" in changes and hasattr(self, "lockstep"):
                 return SetParametersResult(successful=False,
                                            reason="time_mode is fixed at start-up")
-            for name in ("watchdog_samples", "clock_every", "stats_every"):
-                if name in changes and not int(changes[name]) >= 1:
-                    raise ValueError(f"{name} must be >= 1")
-        except (ValueError, TypeError) as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
+            for name in _INT_PARAMS:
+                if name in changes and not 1 <= int(changes[name]) <= 10**9:
+                    raise ValueError(f"{name} must be in [1, 1e9]")
+            if "lockstep_resend_s" in changes and not (
+                    0.01 <= float(changes["lockstep_resend_s"]) <= 3600.0):
+                raise ValueError("lockstep_resend_s must be in [0.01, 3600] s")
+            if "initial_position_m" in changes and not math.isfinite(
+                    float(changes["initial_position_m"])):
+                raise ValueError("initial_position_m must be finite")
+            if "warm_up_energy_j" in changes and not (
+                    0.0 <= float(changes["warm_up_energy_j"]) < math.inf):
+                raise ValueError("warm_up_energy_j must be finite and >= 0")
+            if "seed" in changes and not 0 <= int(changes["seed"]) < 2**63:
+                raise ValueError("seed must be in [0, 2^63)")
+        except (ValueError, TypeError, ArithmeticError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc) or repr(exc))
         self.cfg.update({k: v for k, v in changes.items() if k in NODE_PARAMS})
+        self._truth_every = int(self.cfg["truth_every"])
         if stage or "seed" in changes or "warm_up_energy_j" in changes:
             self._params_dirty = True  # a new plant at the next reset
         return SetParametersResult(successful=True)
@@ -144,42 +236,28 @@ class SimNode(Node):
 
     # -- publishing -----------------------------------------------------------------
     def _publish_sample(self) -> None:
+        """stage/state first (the controller waits for it), then the rest."""
         s = self.plant.sample()
         k = self.k
-        stamp = _stamp(k * self.plant.params.sample_period_s)
-        msg = StageState()
-        msg.header.stamp = stamp
-        msg.sample_index = k
-        msg.position_m = s.laser_m
-        msg.encoder_count = s.encoder_count
-        msg.current_a = s.current_a
-        msg.amplifier_saturated = s.saturated
-        msg.travel_limit_active = bool(s.fault)
-        msg.fault = s.fault
-        self.pub_state.publish(msg)
+        sec, nsec = _sec_nsec(k * self.plant.params.sample_period_s)
+        enc = min(max(s.encoder_count, -2**63), 2**63 - 1)  # int64, whatever the plant
+        self.pub_state.publish(cdr_state(sec, nsec, k, s.laser_m, enc,
+                                         s.current_a, s.saturated, bool(s.fault), s.fault))
         self._sent_wall = time.perf_counter()
-        if self.cfg["publish_truth"]:
-            self.pub_truth.publish(self._truth(s, stamp, k))
+        if self.cfg["publish_truth"] and k % self._truth_every == 0:
+            self.pub_truth.publish(self._truth(s, sec, nsec, k))
         if k % int(self.cfg["clock_every"]) == 0:
-            self.pub_clock.publish(Clock(clock=stamp))
+            self.pub_clock.publish(Clock(clock=Time(sec=sec, nanosec=nsec)))
         if k % int(self.cfg["stats_every"]) == 0:
-            self._publish_timing(stamp, k)
+            self._publish_timing(Time(sec=sec, nanosec=nsec), k)
 
-    def _truth(self, s, stamp: Time, k: int) -> StageTruth:
+    def _truth(self, s, sec: int, nsec: int, k: int) -> bytes:
         p = self.plant.params
         r = p.screw_ratio_m_per_rad
-        t = StageTruth()
-        t.header.stamp = stamp
-        t.sample_index = k
-        t.table_position_m, t.table_velocity_m_s = s.x_m, s.v_m_s
-        t.motor_angle_rad, t.motor_velocity_rad_s = s.theta_rad, s.omega_rad_s
-        t.screw_position_m, t.screw_velocity_m_s = r * s.theta_rad, r * s.omega_rad_s
-        t.friction_torque_n_m = s.friction_nm
-        t.viscous_torque_n_m = p.viscous_nms_per_rad * s.omega_rad_s
-        t.screw_nut_force_n = s.nut_force_n
-        t.friction_state = float(self.plant.z)
-        t.friction_condition = self._condition
-        return t
+        return cdr_truth(sec, nsec, k, (
+            s.x_m, s.v_m_s, s.theta_rad, s.omega_rad_s, r * s.theta_rad, r * s.omega_rad_s,
+            s.friction_nm, p.viscous_nms_per_rad * s.omega_rad_s, s.nut_force_n,
+            float(self.plant.z)), self._condition)
 
     def _publish_timing(self, stamp: Time, k: int) -> None:
         wall0, k0 = self._stats_wall
@@ -199,34 +277,45 @@ class SimNode(Node):
         self.pub_timing.publish(m)
 
     # -- commands ---------------------------------------------------------------------
-    def _valid_current(self, msg: CurrentCommand) -> bool:
-        if math.isfinite(msg.current_a):
-            return True
+    def _command(self, data: bytes) -> tuple[int, float]:
+        got = cdr_command(data)
+        if got is None:
+            msg = deserialize_message(data, CurrentCommand)
+            got = (int(msg.sample_index), msg.current_a)
+        k, current = got
+        if math.isfinite(current):
+            return k, current
         self._counters["bad"] += 1
         self.get_logger().error(
-            f"refused non-finite current command {msg.current_a!r} A for sample "
-            f"{msg.sample_index}; applying 0 A", throttle_duration_sec=1.0)
-        msg.current_a = 0.0
-        return False
+            f"refused non-finite current command {current!r} A for sample {k}; "
+            "applying 0 A", throttle_duration_sec=1.0)
+        return k, 0.0
 
-    def _on_command(self, msg: CurrentCommand) -> None:
-        self._valid_current(msg)
+    def _on_command(self, data: bytes) -> None:
+        k, current = self._command(data)
         lat = time.perf_counter() - self._sent_wall
         if not self.lockstep:
-            self._latest_cmd = (int(msg.sample_index), msg.current_a)
+            if k < self.k:  # the tick that should have applied it (k + 1) has passed
+                self._counters["late"] += 1
+            else:
+                self._lat_sum += lat
+                self._lat_n += 1
+                self._lat_max = max(self._lat_max, lat)
+            self._latest_cmd = (k, current)
             return
         with self._lock:
-            if self._held or msg.sample_index != self.k:
+            if self._held or k != self.k:
                 return  # a duplicate, or an answer to an older sample
             self._lat_sum += lat
             self._lat_n += 1
             self._lat_max = max(self._lat_max, lat)
-            self.plant.step(msg.current_a)
+            self.plant.step(current)
             self.k += 1
             self._publish_sample()
 
     def _lockstep_watch(self) -> None:
-        """Lockstep holds while nobody answers; resend the sample in case it was lost."""
+        """Lockstep holds while nobody answers (the stage does not move: sim time stops);
+        count it, report it on stage/timing, and resend the sample in case it was lost."""
         with self._lock:
             if self._held:
                 return
@@ -237,39 +326,35 @@ class SimNode(Node):
                     f"lockstep: no command for sample {self.k} after {waited:.1f} s; "
                     "holding and resending", throttle_duration_sec=5.0)
                 self._publish_sample()
+                sec, nsec = _sec_nsec(self.k * self.plant.params.sample_period_s)
+                self._publish_timing(Time(sec=sec, nanosec=nsec), self.k)
 
-    def _realtime_loop(self) -> None:
-        T = self.plant.params.sample_period_s
-        next_t = time.perf_counter()
-        last_seen = -1
-        since_cmd = 0
-        while not self._stop.is_set():
-            next_t += T
-            with self._lock:
-                cmd = self._latest_cmd
-                if cmd is not None and cmd[0] != last_seen:
-                    if cmd[0] < self.k - 1:
-                        self._counters["late"] += 1
-                    last_seen, since_cmd, current = cmd[0], 0, cmd[1]
-                else:
-                    self._counters["missing"] += 1
-                    since_cmd += 1
-                    current = cmd[1] if cmd is not None else 0.0
-                limit = int(self.cfg["watchdog_samples"])
-                if since_cmd >= limit:
-                    if since_cmd == limit:
-                        self._counters["watchdog"] += 1
-                        self.get_logger().error("watchdog: no command, current set to 0 A")
-                    current = 0.0
-                if not self._held:
-                    self.plant.step(current)
-                    self.k += 1
-                    self._publish_sample()
-            delay = next_t - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
-            elif delay < -0.05:
-                next_t = time.perf_counter()  # fell far behind: do not try to catch up
+    def realtime_tick(self) -> None:
+        """One 5 kHz tick: apply the command answering the last published sample (or hold
+        the last one: missing), integrate one period, publish the next sample."""
+        with self._lock:
+            cmd = self._latest_cmd
+            if cmd is not None and cmd[0] != self._rt_last_seen:
+                self._rt_last_seen, self._rt_since_cmd = cmd[0], 0
+                self._rt_taken_tick = self.k + 1
+            else:
+                self._rt_since_cmd += 1
+            if cmd is None or cmd[0] != self.k:
+                self._counters["missing"] += 1
+            current = cmd[1] if cmd is not None else 0.0
+            limit = int(self.cfg["watchdog_samples"])
+            if self._rt_since_cmd >= limit:
+                if self._rt_since_cmd == limit:
+                    self._counters["watchdog"] += 1
+                    self.get_logger().error(
+                        f"watchdog: no command for {limit} samples, current set to 0 A "
+                        f"at tick {self.k + 1} (last command, answering sample "
+                        f"{self._rt_last_seen}, taken at tick {self._rt_taken_tick})")
+                current = 0.0
+            if not self._held:
+                self.plant.step(current)
+                self.k += 1
+                self._publish_sample()
 
     # -- services ---------------------------------------------------------------------
     def _on_reset(self, req: ResetStage.Request, res: ResetStage.Response):
@@ -279,11 +364,13 @@ class SimNode(Node):
                 if self._params_dirty:
                     new = self._build_plant(self._condition)
                     new.reset(x0)
+                    new.sample()
                     self.plant, self._params_dirty = new, False
                 else:
                     self.plant.reset(x0, keep_warmth=not req.reset_friction_state)
-            except ValueError as exc:
-                res.success, res.message = False, f"reset refused: {exc}"
+                    self.plant.sample()
+            except (ValueError, ArithmeticError) as exc:
+                res.success, res.message = False, f"reset refused: {exc or repr(exc)}"
                 return res
             self.k += 1  # the first sample after the reset gets a fresh index
             res.sample_index = self.k
@@ -315,8 +402,9 @@ class SimNode(Node):
                 params = from_flat({**flat_params(params),
                                     "friction.coulomb_nm": req.tfmax_n_m,
                                     "viscous_nms_per_rad": req.csd_n_m_s_per_rad})
-        except ValueError as exc:
-            res.success, res.message = False, str(exc)
+            _trial(params)
+        except (ValueError, ArithmeticError) as exc:
+            res.success, res.message = False, str(exc) or repr(exc)
             return res
         with self._lock:
             x = self.plant.sample().x_m
@@ -333,11 +421,25 @@ class SimNode(Node):
         res.message = f"friction {name}: Tfmax {res.tfmax_n_m} N m, Csd {res.csd_n_m_s_per_rad}"
         return res
 
-    def destroy_node(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=1.0)
-        super().destroy_node()
+
+
+def spin_realtime(executor, node: SimNode) -> None:
+    """Realtime: ticks at 5 kHz of wall time between executor events, in one thread.
+
+    Between ticks the executor waits for events (commands, services) until the next
+    tick is due; a tick that is due runs first. Fallen far behind (>50 ms, e.g. the
+    machine stalled), the schedule restarts from now rather than racing to catch up."""
+    T = node.plant.params.sample_period_s
+    next_t = time.perf_counter() + T
+    while rclpy.ok():
+        now = time.perf_counter()
+        if now >= next_t:
+            node.realtime_tick()
+            next_t += T
+            if now - next_t > 0.05:
+                next_t = now + T
+            continue
+        executor.spin_once(timeout_sec=next_t - now)
 
 
 def main(args=None) -> int:
@@ -351,6 +453,8 @@ def main(args=None) -> int:
     try:
         node = SimNode()
         executor.add_node(node)
+        if not node.lockstep:
+            spin_realtime(executor, node)
         while rclpy.ok():  # spin_once in a loop: EventsExecutor.spin() misses SIGINT
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):

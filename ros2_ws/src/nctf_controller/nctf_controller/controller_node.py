@@ -5,13 +5,21 @@ carrying the sample index it answers) and controller/state. Modes idle, open_loo
 p_nctf, nctf, pid, set by service; gains are parameters changeable live (validated);
 the NCT is loaded by service. Runs armed by the tuner (controller/start_run) are
 stepped through nctf_controller.runs.Run and fetched with controller/get_run.
+
+Per sample the state is taken as raw CDR and the command and controller/state are packed
+straight into CDR (`cdr_*` below, checked against rclpy's serializer in
+tests/test_fast_cdr.py): rclpy message objects cost more than the control law itself.
+A stage sample index that goes back (the simulator restarted) or jumps ends a run with a
+fault that says so.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import struct
 import threading
+import time
 
 import numpy as np
 import rclpy
@@ -22,6 +30,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 
 from .control_law import IDLE, MODES, NCTF, OPEN_LOOP, P_NCTF, PID, ControllerCore
 from .nct import Nct
@@ -31,6 +40,10 @@ from .stage import ControlSetup
 NODE_NAME = "nctf_controller"
 STREAM_QOS = QoSProfile(depth=25000, reliability=ReliabilityPolicy.RELIABLE)
 """Reliable, 5 s deep at 5 kHz: a recorder lagging by up to 5 s loses nothing."""
+LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+"""The control loop's own subscription: only the newest sample/command matters. In
+lockstep one is in flight at a time anyway; in realtime a reader that fell behind
+answers the newest sample instead of working through a backlog of stale ones."""
 SAMPLE_PERIOD_S = 2e-4
 MAX_TRACES = 8  # finished run traces kept for get_run
 
@@ -53,6 +66,46 @@ PARAMS: dict[str, tuple[object, str, FloatingPointRange | None]] = {
 }
 
 
+# -- CDR (little endian, XCDR1 as Fast DDS writes it) -----------------------------------
+_ENCAP = b"\x00\x01\x00\x00"
+_HEAD = struct.Struct("<4siII")            # encapsulation, stamp sec/nanosec, frame_id len
+_STATE_BODY = struct.Struct("<Qdqd??2xI")  # after the header: sample_index ... fault len
+_CMD = struct.Struct("<4siIIB3xQd")
+_CS_HEAD = struct.Struct("<4siIIB3xQI")    # ..., sample_index, mode length
+_CS_BODY = struct.Struct("<10d?7x2d")
+
+
+def cdr_state(data: bytes) -> tuple:
+    """(sec, nsec, sample_index, position_m, current_a, saturated, fault) of a StageState
+    in CDR bytes."""
+    if data[1] != 1:  # not little endian: the slow, general way
+        m = deserialize_message(data, StageState)
+        return (m.header.stamp.sec, m.header.stamp.nanosec, m.sample_index, m.position_m,
+                m.current_a, m.amplifier_saturated, m.fault)
+    _, sec, nsec, n = _HEAD.unpack_from(data)
+    off = 12 + n
+    off += -off % 8
+    k, pos, _enc, cur, sat, _lim, nf = _STATE_BODY.unpack_from(data, 4 + off)
+    o = 4 + off + _STATE_BODY.size
+    fault = data[o:o + nf - 1].decode(errors="replace") if nf > 1 else ""
+    return sec, nsec, k, pos, cur, sat, fault
+
+
+def cdr_command(sec: int, nsec: int, k: int, current_a: float) -> bytes:
+    """nctf_msgs/CurrentCommand as CDR bytes."""
+    return _CMD.pack(_ENCAP, sec, nsec, 1, 0, k, current_a)
+
+
+def cdr_controller_state(sec: int, nsec: int, k: int, mode: str, values: tuple[float, ...],
+                         frozen: bool, kp: float, ki: float) -> bytes:
+    """nctf_msgs/ControllerState as CDR bytes; values: reference, position, error,
+    error_rate, nct_rate, up, uo, ui, u, command (the .msg's order)."""
+    m = mode.encode() + b"\0"
+    head = _CS_HEAD.pack(_ENCAP, sec, nsec, 1, 0, k, len(m)) + m
+    head += b"\0" * (-(len(head) - 4) % 8)
+    return head + _CS_BODY.pack(*values, frozen, kp, ki)
+
+
 class ControllerNode(Node):
     """Wiring only: the per-sample work is ControllerCore.step and Run.record."""
 
@@ -72,6 +125,8 @@ class ControllerNode(Node):
         self.reference_m: float | None = None
         self.last_k = -1
         self.last_cmd = 0.0
+        self.last_sample_wall = time.monotonic()
+        self._state_every = int(self.cfg["state_every"])
         self.armed: tuple[RunSpec, int] | None = None
         self.run: Run | None = None
         self.traces: dict[str, Run] = {}
@@ -80,7 +135,8 @@ class ControllerNode(Node):
 
         self.pub_cmd = self.create_publisher(CurrentCommand, "stage/current_command", STREAM_QOS)
         self.pub_state = self.create_publisher(ControllerState, "controller/state", STREAM_QOS)
-        self.create_subscription(StageState, "stage/state", self._on_state, STREAM_QOS)
+        self.create_subscription(StageState, "stage/state", self._on_state, LATEST_QOS,
+                                 raw=True)
         self.create_subscription(PositionReference, "reference", self._on_reference, 10)
         self.create_service(SetControllerMode, "controller/set_mode", self._on_set_mode)
         self.create_service(LoadNct, "controller/load_nct", self._on_load_nct)
@@ -89,20 +145,25 @@ class ControllerNode(Node):
         self.get_logger().info("nctf_controller up: mode idle, no NCT loaded")
 
     # -- per sample -----------------------------------------------------------------
-    def _on_state(self, msg: StageState) -> None:
-        k = int(msg.sample_index)
+    def _on_state(self, data: bytes) -> None:
+        sec, nsec, k, x, current, saturated, fault = cdr_state(data)
         with self._lock:
+            self.last_sample_wall = time.monotonic()
             if k == self.last_k:  # the stage resent a sample: answer again, do not step
-                self._publish_command(msg, self.last_cmd)
+                self.pub_cmd.publish(cdr_command(sec, nsec, k, self.last_cmd))
                 return
-            x = msg.position_m
             if self.armed is not None and (self.armed[1] < 0 or k >= self.armed[1]):
                 self._start_run(x, k)
             elif k != self.last_k + 1:
+                if self.last_k >= 0:
+                    why = (f"simulator restarted (sample index went back from {self.last_k}"
+                           f" to {k})" if k < self.last_k else
+                           f"stage sample gap ({self.last_k} -> {k}): stage reset mid-run")
+                    if self.run is not None:
+                        self._finish_run(why)
+                    elif k < self.last_k:
+                        self.get_logger().warn(f"{why}; controller state reset")
                 self.core.reset(x)  # first sample seen, or the stage restarted
-                if self.run is not None:
-                    self._finish_run(f"stage sample gap ({self.last_k} -> {k}): "
-                                     "stage reset or restarted mid-run")
             run = self.run
             ref = run.reference() if run is not None else self._hold_reference(x)
             try:
@@ -112,43 +173,27 @@ class ControllerNode(Node):
                                         throttle_duration_sec=1.0)
                 u = 0.0
             self.last_k, self.last_cmd = k, u
-            self._publish_command(msg, u)
+            self.pub_cmd.publish(cdr_command(sec, nsec, k, u))
             if run is not None:
-                run.record(x, ref, u, msg.current_a, msg.amplifier_saturated,
-                           self.core.state().frozen, msg.fault)
+                run.record(x, ref, u, current, saturated, self.core.state().frozen, fault)
                 if run.done:
                     self._finish_run("")
-            if k % int(self.cfg["state_every"]) == 0:
-                self._publish_state(msg, ref, u)
+            if k % self._state_every == 0:
+                self._publish_state(sec, nsec, k, x, ref, u)
 
     def _hold_reference(self, x: float) -> float:
         if self.reference_m is None:
             self.reference_m = x  # a closed loop entered without a reference holds here
         return self.reference_m
 
-    def _publish_command(self, state: StageState, u: float) -> None:
-        cmd = CurrentCommand()
-        cmd.header.stamp = state.header.stamp
-        cmd.sample_index = state.sample_index
-        cmd.current_a = u
-        self.pub_cmd.publish(cmd)
-
-    def _publish_state(self, st: StageState, ref: float, u: float) -> None:
+    def _publish_state(self, sec: int, nsec: int, k: int, x: float, ref: float,
+                       u: float) -> None:
         c = self.core.state()
-        m = ControllerState()
-        m.header.stamp = st.header.stamp
-        m.sample_index = st.sample_index
-        m.mode = c.mode
-        m.reference_m = ref
-        m.position_m = st.position_m
-        m.error_m, m.error_rate_m_s, m.nct_rate_m_s = c.e, c.e_rate, c.nct_rate
-        m.up_m_s, m.uo_a, m.ui_a, m.u_a = c.up, c.uo, c.ui, c.uo + c.ui
-        m.command_a = u
-        m.integrator_frozen = c.frozen
         opts = (self.run.spec.setup if self.run is not None else self.setup).options
-        m.kp_a_s_per_m = float(opts.get("kp", 0.0))
-        m.ki_a_per_m = float(opts.get("ki", 0.0))
-        self.pub_state.publish(m)
+        self.pub_state.publish(cdr_controller_state(
+            sec, nsec, k, c.mode,
+            (ref, x, c.e, c.e_rate, c.nct_rate, c.up, c.uo, c.ui, c.uo + c.ui, u),
+            c.frozen, float(opts.get("kp", 0.0)), float(opts.get("ki", 0.0))))
 
     # -- runs -------------------------------------------------------------------------
     def _start_run(self, x: float, k: int) -> None:
@@ -170,6 +215,18 @@ class ControllerNode(Node):
         self.run = None
         self.reference_m = run.spec.reference_m[-1]
         self._apply(self._restore or ControlSetup(IDLE))
+
+    def _abort_run(self) -> str:
+        """Idle is the safe stop and is never refused: it ends an armed or going run
+        (its trace keeps what it has, with fault "aborted")."""
+        if self.armed is not None:
+            run_id, self.armed = self.armed[0].run_id, None
+            return run_id
+        if self.run is not None:
+            run_id = self.run.spec.run_id
+            self._finish_run("aborted: controller set idle")
+            return run_id
+        return ""
 
     def _on_start_run(self, req: StartRun.Request, res: StartRun.Response):
         try:
@@ -200,12 +257,18 @@ class ControllerNode(Node):
             run = self.traces.get(req.run_id)
             going = (self.run is not None and self.run.spec.run_id == req.run_id) or (
                 self.armed is not None and self.armed[0].run_id == req.run_id)
+            progress = self.run.i if going and self.run is not None else 0
+            idle_s = time.monotonic() - self.last_sample_wall
         if run is None:
             res.success = going
-            res.message = "running" if going else f"no run {req.run_id!r}"
+            res.message = (f"running: {progress} samples, last stage sample {idle_s:.2f} s ago"
+                           if going else f"no run {req.run_id!r}")
+            res.samples_done = progress
+            res.since_last_sample_s = idle_s
             return res
         rec = run.to_record(SAMPLE_PERIOD_S)
         res.success, res.done, res.fault = True, True, rec.fault
+        res.samples_done = rec.t_s.size
         res.message = f"run {req.run_id}: {rec.t_s.size} samples"
         res.start_index = run.start_index
         res.time_s, res.position_m = rec.t_s.tolist(), rec.laser_m.tolist()
@@ -255,10 +318,13 @@ class ControllerNode(Node):
                      rclpy.Parameter("pid.i", value=float(req.pid_ki_a_per_m_s)),
                      rclpy.Parameter("pid.d", value=float(req.pid_kd_a_s_per_m))]
         with self._lock:
-            if self.run is not None or self.armed is not None:
+            if (self.run is not None or self.armed is not None) and (
+                    req.mode != IDLE or req.set_gains):
                 res.success, res.mode = False, self.setup.mode
-                res.message = "mode change refused: a tuner run is armed or going"
+                res.message = ("mode change refused: a tuner run is armed or going "
+                               "(only idle, without gains, may abort it)")
                 return res
+            aborted = self._abort_run()
             saved = dict(self.cfg)
             for r in self.set_parameters(gains):
                 if not r.successful:
@@ -275,7 +341,7 @@ class ControllerNode(Node):
                 res.mode = self.setup.mode
                 return res
         res.success, res.mode = True, req.mode
-        res.message = f"mode {req.mode}"
+        res.message = f"mode {req.mode}" + (f"; run {aborted} aborted" if aborted else "")
         self.get_logger().info(res.message)
         return res
 
@@ -310,9 +376,14 @@ class ControllerNode(Node):
             if p.name not in PARAMS:
                 return SetParametersResult(successful=False, reason=f"unknown {p.name}")
             new[p.name] = p.value
-        if not int(new["state_every"]) >= 1:
-            return SetParametersResult(successful=False, reason="state_every must be >= 1")
+        if not 1 <= int(new["state_every"]) <= 10**9:
+            return SetParametersResult(successful=False,
+                                       reason="state_every must be in [1, 1e9]")
+        for name in ("pid.i_clamp_max", "pid.i_clamp_min", "pid.tracking_time_constant"):
+            if not math.isfinite(float(new[name])):
+                return SetParametersResult(successful=False, reason=f"{name} must be finite")
         old, self.cfg = self.cfg, new
+        self._state_every = int(new["state_every"])
         try:
             if hasattr(self, "setup"):
                 trial = ControllerCore(SAMPLE_PERIOD_S, float(new["u_max_a"]))
@@ -320,6 +391,7 @@ class ControllerNode(Node):
                     trial.configure(**self._setup_for(mode).kwargs())
         except ValueError as exc:
             self.cfg = old
+            self._state_every = int(old["state_every"])
             return SetParametersResult(successful=False, reason=str(exc))
         if hasattr(self, "setup") and self.run is None:
             # Live change: the present mode restarts with the new gains (integral zeroed).

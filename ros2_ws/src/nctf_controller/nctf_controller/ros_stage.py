@@ -57,9 +57,10 @@ class RosStage:
     sample_period_s = SAMPLE_PERIOD_S
 
     def __init__(self, node: Node, callback_group=None, service_timeout_s: float = 5.0,
-                 min_real_time_factor: float = 0.02) -> None:
+                 min_real_time_factor: float = 0.02, stall_s: float = 3.0) -> None:
         self.node = node
         self.timeout_s = service_timeout_s
+        self.stall_s = stall_s  # a run with no stage sample for this long has failed
         self.min_rtf = min_real_time_factor
         cg = callback_group
         self._reset = node.create_client(ResetStage, "stage/reset", callback_group=cg)
@@ -86,7 +87,10 @@ class RosStage:
         future.add_done_callback(lambda _f: done.set())
         if not done.wait(timeout_s):
             client.remove_pending_request(future)
-            raise StageError(f"service {client.srv_name} did not answer within {timeout_s} s")
+            who = ("simulator" if client.srv_name.startswith("/stage") else
+                   "controller" if client.srv_name.startswith("/controller") else "node")
+            raise StageError(f"service {client.srv_name} did not answer within {timeout_s} s:"
+                             f" {who} not answering (stopped or restarted?)")
         res = future.result()
         if hasattr(res, "success") and not res.success and client is not self._get:
             raise StageError(f"{client.srv_name}: {res.message}")
@@ -134,7 +138,13 @@ class RosStage:
             if res.done:
                 break
             if not res.success:
-                raise StageError(f"controller lost run {run_id}: {res.message}")
+                raise StageError(f"controller lost run {run_id}: {res.message} "
+                                 "(controller restarted?)")
+            if res.since_last_sample_s > self.stall_s:
+                raise StageError(
+                    f"run {run_id}: simulator not answering: no stage sample for "
+                    f"{res.since_last_sample_s:.1f} s after {res.samples_done} of {ref.size} "
+                    "samples (simulator stopped or restarted?)")
             if time.monotonic() > deadline:
                 raise StageError(
                     f"run {run_id} did not finish in time: is the simulator running?")
