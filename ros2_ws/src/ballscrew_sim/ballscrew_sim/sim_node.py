@@ -156,7 +156,9 @@ class SimNode(Node):
 
         self.pub_state = self.create_publisher(StageState, "stage/state", STREAM_QOS)
         self.pub_truth = self.create_publisher(StageTruth, "stage/truth", STREAM_QOS)
-        self.pub_clock = self.create_publisher(Clock, "/clock", 10)
+        # /clock deep too (5 s at 1 kHz): with depth 10 a recorder lagging 10 ms lost clocks
+        self.pub_clock = self.create_publisher(
+            Clock, "/clock", QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
         self.pub_timing = self.create_publisher(TimingStats, "stage/timing", 10)
         self.create_subscription(CurrentCommand, "stage/current_command", self._on_command,
                                  LATEST_QOS, raw=True)

@@ -126,6 +126,7 @@ class ControllerNode(Node):
         self.last_k = -1
         self.last_cmd = 0.0
         self.last_sample_wall = time.monotonic()
+        self._armed_wall = self.last_sample_wall
         self._state_every = int(self.cfg["state_every"])
         self.armed: tuple[RunSpec, int] | None = None
         self.run: Run | None = None
@@ -249,6 +250,7 @@ class ControllerNode(Node):
                 res.success, res.message = False, "run refused: another run is armed or going"
                 return res
             self.armed = (spec, int(req.start_index))
+            self._armed_wall = time.monotonic()
         res.success, res.message = True, f"run {req.run_id} armed ({spec.n_samples} samples)"
         return res
 
@@ -258,7 +260,8 @@ class ControllerNode(Node):
             going = (self.run is not None and self.run.spec.run_id == req.run_id) or (
                 self.armed is not None and self.armed[0].run_id == req.run_id)
             progress = self.run.i if going and self.run is not None else 0
-            idle_s = time.monotonic() - self.last_sample_wall
+            # since the last stage sample, or since the run was armed if that is later
+            idle_s = time.monotonic() - max(self.last_sample_wall, self._armed_wall)
         if run is None:
             res.success = going
             res.message = (f"running: {progress} samples, last stage sample {idle_s:.2f} s ago"
