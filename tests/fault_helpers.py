@@ -1,0 +1,100 @@
+"""Helpers for the fault tests: kill and restart one node of a running Graph, and watch
+the per-sample topics from the test process (raw CDR, KEEP_ALL, so nothing is missed).
+
+Processes are killed and restarted by PID only; a restarted node joins `graph.procs`,
+so the Graph stops it with the others, pass or fail.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+
+from graph_helpers import graph as graph_mod
+from nctf_controller.controller_node import cdr_state
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+RAW_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def proc(g, key: str):
+    return next(p for p in g.procs if p.spec.key == key)
+
+
+def kill(g, key: str) -> None:
+    """SIGKILL one node (no clean-up on its side, as a crash), by its PID."""
+    p = proc(g, key)
+    os.kill(p.pid, signal.SIGKILL)
+    if p.popen is not None:
+        p.popen.wait(timeout=10)
+    g.procs.remove(p)
+
+
+def restart(g, key: str) -> None:
+    """Start the node `key` again with the same command line and environment."""
+    spec = graph_mod.NODE_BY_KEY[key]
+    cmd = g.command(spec)
+    log = g.run_dir / f"{key}.restart.log"
+    with open(log, "ab") as fh:
+        popen = subprocess.Popen(cmd, env=g.env, stdout=fh, stderr=subprocess.STDOUT,
+                                 stdin=subprocess.DEVNULL, start_new_session=True,
+                                 cwd=g.run_dir)
+    g.procs.append(graph_mod.Proc(spec, popen.pid, graph_mod.start_ticks(popen.pid), cmd,
+                                  log, popen))
+
+
+def wait_service(client, srv_type, name: str, timeout_s: float = 60.0) -> None:
+    cli = client.node.create_client(srv_type, name)
+    try:
+        if not cli.wait_for_service(timeout_sec=timeout_s):
+            raise TimeoutError(f"{name} not available after {timeout_s} s")
+    finally:
+        client.node.destroy_client(cli)
+
+
+class StateWatch:
+    """Every stage/state (and stage/current_command sample index), seen by a client of
+    its own (its own context and executor): a 5 kHz stream on the executor that waits for
+    service responses would starve them."""
+
+    def __init__(self, domain: int) -> None:
+        from ballscrew_sim.sim_node import cdr_command
+        from nctf_bringup.client import GraphClient
+        from nctf_msgs.msg import CurrentCommand, StageState
+
+        client = GraphClient(domain)
+        self.client = client
+        self.states: list[tuple] = []   # (k, position_m, current_a, saturated, fault)
+        self.commands: list[int] = []
+
+        def on_state(data: bytes) -> None:
+            _, _, k, x, cur, sat, fault = cdr_state(data)
+            self.states.append((k, x, cur, sat, fault))
+
+        def on_cmd(data: bytes) -> None:
+            self.commands.append(cdr_command(data)[0])
+
+        self._subs = [
+            client.node.create_subscription(StageState, "stage/state", on_state, RAW_QOS,
+                                            raw=True),
+            client.node.create_subscription(CurrentCommand, "stage/current_command", on_cmd,
+                                            RAW_QOS, raw=True)]
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.client.executor.spin_once(timeout_sec=0.01)
+
+    def spin_until(self, cond, timeout_s: float, what: str) -> None:
+        end = time.monotonic() + timeout_s
+        while not cond():
+            if time.monotonic() > end:
+                raise TimeoutError(f"{what} not seen within {timeout_s} s")
+            self.client.executor.spin_once(timeout_sec=0.01)
+
+    def close(self) -> None:
+        for s in self._subs:
+            self.client.node.destroy_subscription(s)
+        self.client.close()

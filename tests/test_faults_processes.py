@@ -1,0 +1,200 @@
+"""Issue 8: a node dies mid-run and the stage never runs away; restarting it recovers.
+
+- controller killed mid-move, realtime: the simulator's watchdog sets 0 A within
+  `watchdog_samples` (+1 sample of computation delay) samples of the last command; the
+  table stops on friction, far from the end stops; a new controller takes over.
+- controller killed, lockstep: the simulator holds (sim time stops, the table does not
+  move), reports it on stage/timing, and continues once a controller answers again.
+- simulator killed and restarted: the running experiment fails with a message naming
+  the simulator; the controller notices the restart; the next experiment works.
+- recorder killed with SIGKILL: the bag is readable up to the last complete chunk, the
+  damage is reported, and the loss is bounded.
+"""
+
+from __future__ import annotations
+
+import re
+import threading
+import time
+
+import pytest
+from fault_helpers import StateWatch, kill, proc, restart, wait_service
+from graph_helpers import Graph
+from nctf_bringup.bag.reader import BagReader
+from nctf_bringup.client import GraphClient
+from nctf_msgs.msg import TimingStats
+from nctf_msgs.srv import (
+    ResetStage,
+    RunOpenLoop,
+    SetControllerMode,
+)
+
+pytestmark = pytest.mark.slow
+WATCHDOG = 50
+
+
+def _timing(client, timeout_s=10.0) -> TimingStats:
+    got: list[TimingStats] = []
+    sub = client.node.create_subscription(TimingStats, "stage/timing", got.append, 10)
+    try:
+        end = time.monotonic() + timeout_s
+        while not got and time.monotonic() < end:
+            client.executor.spin_once(timeout_sec=0.05)
+    finally:
+        client.node.destroy_subscription(sub)
+    assert got, "no stage/timing report"
+    return got[-1]
+
+
+def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_resumes():
+    with Graph("auto", nodes=("sim", "controller"), time_mode="realtime",
+               sim_params={"watchdog_samples": WATCHDOG, "initial_position_m": 10e-3}) as g:
+        client = GraphClient(g.domain)
+        watch = StateWatch(g.domain)
+        try:
+            # a move that would run into the upper end stop if nobody stopped it
+            res = client.call(SetControllerMode, "controller/set_mode",
+                              SetControllerMode.Request(mode="open_loop", current_a=0.3))
+            assert res.success, res.message
+            watch.spin_until(lambda: sum(1 for s in watch.states if s[2] > 0.2) > 250, 30,
+                             "the move")
+            kill(g, "controller")
+            t_kill = time.monotonic()
+            watch.spin(1.5)
+            trips = re.findall(r"0 A at tick (\d+) \(last command, answering sample "
+                               r"(-?\d+), taken at tick (-?\d+)\)",
+                               proc(g, "sim").log.read_text())
+            n_trip, last_cmd, taken = (int(v) for v in trips[-1])
+            # watchdog_samples ticks after the tick that took the last command, 0 A is
+            # commanded; the next sample shows it applied (one sample of computation delay)
+            assert n_trip - taken == WATCHDOG, trips[-1]
+            watch.spin_until(lambda: watch.states[-1][0] > n_trip + 5000, 60,
+                             "1 s of samples after the trip")
+            after = [s for s in watch.states if s[0] > n_trip]
+            assert after[0][0] == n_trip + 1 and after[0][2] == 0.0, after[:3]
+            assert all(s[2] == 0.0 for s in after)
+            zero = n_trip + 1
+            end = watch.states[-1]
+            assert end[4] == "", f"stage fault {end[4]!r}: it ran into a stop"
+            assert end[2] == 0.0
+            moving = [s for s in watch.states if s[0] > end[0] - 500]
+            assert max(s[1] for s in moving) - min(s[1] for s in moving) < 20e-9, \
+                "the table still moves 0.9 s after the watchdog"
+            assert 10e-3 < end[1] < 50e-3
+            assert _timing(client).watchdog_trips >= 1
+            print(f"last command (answering sample {last_cmd}) taken at tick {taken}; 0 A "
+                  f"applied from sample {zero} ({zero - taken} samples later); table at rest "
+                  f"at {end[1] * 1e3:.3f} mm; "
+                  f"{time.monotonic() - t_kill:.1f} s after the kill")
+            # a new controller takes over (idle: 0 A) and answers every sample again
+            restart(g, "controller")
+            wait_service(client, SetControllerMode, "controller/set_mode")
+            n0 = len(watch.commands)
+            watch.spin_until(lambda: len(watch.commands) - n0 > 1000, 60,
+                             "1000 commands from the new controller")
+            assert all(g.alive().values())
+        finally:
+            watch.close()
+            client.close()
+
+
+def test_lockstep_controller_killed_holds_and_reports_then_restart_resumes():
+    with Graph("auto", nodes=("sim", "controller"), time_mode="lockstep",
+               sim_params={"lockstep_resend_s": 0.2}) as g:
+        client = GraphClient(g.domain)
+        watch = StateWatch(g.domain)
+        try:
+            res = client.call(SetControllerMode, "controller/set_mode",
+                              SetControllerMode.Request(mode="open_loop", current_a=0.3))
+            assert res.success, res.message
+            watch.spin_until(lambda: len(watch.states) > 2000, 30, "2000 samples")
+            kill(g, "controller")
+            k_held, end = -1, time.monotonic() + 30
+            while watch.states[-1][0] != k_held:  # this client may lag: until it stands
+                assert time.monotonic() < end, "lockstep never stopped without a controller"
+                k_held = watch.states[-1][0]
+                watch.spin(1.0)
+            missing0 = _timing(client).missing_commands
+            watch.spin(1.0)
+            held = [s for s in watch.states if s[0] >= k_held]
+            assert {s[0] for s in held} == {k_held}, "lockstep went on without a controller"
+            assert len({s[1] for s in held}) == 1, "the table moved while held"
+            rep = _timing(client)
+            assert rep.missing_commands > missing0, "the hold is not reported"
+            restart(g, "controller")
+            watch.spin_until(lambda: watch.states[-1][0] > k_held + 1000, 60,
+                             "lockstep resuming with the new controller")
+            assert watch.states[-1][4] == ""
+        finally:
+            watch.close()
+            client.close()
+
+
+def test_simulator_restart_fails_the_running_experiment_clearly_and_the_next_one_works():
+    with Graph("auto", nodes=("sim", "controller", "tuner"), time_mode="lockstep") as g:
+        client = GraphClient(g.domain)
+        try:
+            out: dict = {}
+
+            def long_experiment() -> None:
+                c2 = GraphClient(g.domain)
+                try:
+                    out["res"] = c2.call(RunOpenLoop, "tuner/run_open_loop", RunOpenLoop.Request(
+                        current_a=1.0, duration_s=0.05, record_s=20.0), 120)
+                finally:
+                    c2.close()
+
+            th = threading.Thread(target=long_experiment)
+            th.start()
+            time.sleep(3.0)  # the experiment is under way (a 20 s stage-time record)
+            kill(g, "sim")
+            restart(g, "sim")
+            th.join(timeout=150)
+            assert not th.is_alive()
+            res = out["res"]
+            assert not res.success
+            assert "simulator" in res.message, res.message
+            print("failed as:", res.message)
+            wait_service(client, ResetStage, "stage/reset")
+            res = client.call(RunOpenLoop, "tuner/run_open_loop", RunOpenLoop.Request(
+                current_a=1.0, duration_s=0.05, record_s=0.3), 120)
+            assert res.success, res.message
+            assert all(g.alive().values())
+            assert "simulator restarted" in g.run_dir.joinpath("controller.log").read_text() \
+                or "simulator not answering" in out["res"].message
+        finally:
+            client.close()
+
+
+def test_recorder_killed_mid_recording_leaves_a_readable_bag_with_bounded_reported_loss(
+        tmp_path):
+    # The recorder records from its start (bag_path parameter): a recorder/start call
+    # into a recorder already flooded by a full-speed lockstep graph can wait a long time.
+    bag = tmp_path / "killed"
+    params = tmp_path / "recorder.yaml"
+    params.write_text(f"nctf_recorder:\n  ros__parameters:\n    bag_path: '{bag}'\n")
+    with Graph("auto", nodes=("sim", "controller", "recorder"), time_mode="lockstep",
+               params_files=[params]) as g:
+        client = GraphClient(g.domain)
+        try:
+            client.call(SetControllerMode, "controller/set_mode",
+                        SetControllerMode.Request(mode="open_loop", current_a=0.0))
+            time.sleep(5.0)
+            k_kill = _timing(client).samples
+            kill(g, "recorder")
+            time.sleep(0.5)
+            k_after = _timing(client).samples  # the stage was at most here at the kill
+        finally:
+            client.close()
+    r = BagReader(bag)
+    assert r.problems, "the damage must be reported"
+    ks = [int.from_bytes(m.data[20:28], "little") for m in r.messages(["/stage/state"])]
+    assert ks, f"nothing readable: {r.problems}"
+    assert ks == list(range(ks[0], ks[0] + len(ks))), "gaps inside the readable part"
+    lost = k_after - ks[-1]  # an upper bound: the kill came before k_after
+    # bound: one 1 MiB chunk (~2100 samples of the four per-sample topics) plus what the
+    # recorder had not yet taken (its lag) when it died
+    print(f"bag readable up to sample {ks[-1]} (recording began at {ks[0]}); killed near "
+          f"sample {k_kill}..{k_after}: at most {lost} samples ({lost * 2e-4:.2f} s of "
+          f"stage time) lost; problems reported: {r.problems}")
+    assert lost < 10000
