@@ -44,5 +44,6 @@ ballscrew_sim:
     watchdog_samples: 50                  # realtime: samples without a command -> 0 A
     clock_every: 5                        # /clock every 5 samples (1 kHz)
     publish_truth: true                   # publish stage/truth every sample
+    truth_every: 1                        # stage/truth every sample (1)
     stats_every: 500                      # stage/timing every 500 samples
     lockstep_resend_s: 0.5                # lockstep: resend a waiting sample after 0.5 s

@@ -21,6 +21,7 @@ from typing import Any
 import rclpy
 import yaml
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -108,7 +109,7 @@ class ReplayNode(Node):
                 clock.clock.sec, clock.clock.nanosec = divmod(m.log_time_ns, 1_000_000_000)
                 self.clock_pub.publish(clock)
                 next_clock = m.log_time_ns + clock_ns
-            self.pubs[m.topic].publish(m.data)
+            self._publish(m.topic, m.data)
             self.published[m.topic] += 1
             if i % 1000 == 0:
                 rclpy.spin_once(self, timeout_sec=0.0)
@@ -117,6 +118,19 @@ class ReplayNode(Node):
             if not p.wait_for_all_acked(timeout):
                 self.get_logger().warning(f"{name}: not every message acknowledged")
         return self.published
+
+
+    def _publish(self, topic: str, data: bytes, tries: int = 100) -> None:
+        """Publish, retrying while a reliable keep-all writer is blocked by a lagging
+        reader (Fast DDS gives up after its blocking time and rclpy raises): a slow
+        subscriber delays the replay, it does not lose messages."""
+        for _ in range(tries - 1):
+            try:
+                self.pubs[topic].publish(data)
+                return
+            except RCLError:
+                rclpy.spin_once(self, timeout_sec=0.01)
+        self.pubs[topic].publish(data)
 
 
 def main(argv: list[str] | None = None) -> int:
