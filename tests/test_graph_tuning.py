@@ -13,7 +13,12 @@ import math
 
 import numpy as np
 import pytest
+from ballscrew_sim.plant import BallscrewPlant
 from graph_helpers import Graph
+from nctf_bringup.client import GraphClient
+from nctf_controller import experiments as ex
+from nctf_controller.procedure import ProcedureConfig, run_procedure
+from nctf_controller.stage import InProcessStage
 from nctf_msgs.srv import (
     FindUltimateGain,
     ResetStage,
@@ -22,12 +27,6 @@ from nctf_msgs.srv import (
     RunStep,
     SetControllerMode,
 )
-from nctf_bringup.client import GraphClient
-
-from ballscrew_sim.plant import BallscrewPlant
-from nctf_controller import experiments as ex
-from nctf_controller.procedure import ProcedureConfig, run_procedure
-from nctf_controller.stage import InProcessStage
 
 pytestmark = pytest.mark.slow
 SEED = 3

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import struct
 import threading
 import time
@@ -462,6 +463,7 @@ def main(args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # SIGINT / SIGTERM: a normal way to stop
     finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second SIGINT (ros2 launch)
         executor.shutdown()
         if node is not None:
             node.destroy_node()

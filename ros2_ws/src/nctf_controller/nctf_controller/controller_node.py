@@ -26,7 +26,7 @@ import rclpy
 from nctf_msgs.msg import ControllerState, CurrentCommand, PositionReference, StageState
 from nctf_msgs.srv import GetRun, LoadNct, SetControllerMode, StartRun
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -34,6 +34,7 @@ from rclpy.serialization import deserialize_message
 
 from .control_law import IDLE, MODES, NCTF, OPEN_LOOP, P_NCTF, PID, ControllerCore
 from .nct import Nct
+from .node_main import run_node
 from .runs import Run, RunSpec
 from .stage import ControlSetup
 
@@ -408,23 +409,9 @@ def main(args=None) -> int:
     """Spin on rclpy's EventsExecutor (C++; several times less overhead per callback than
     the SingleThreadedExecutor, which decides the lockstep rate); NCTF_EXECUTOR=single
     selects the classic one."""
-    rclpy.init(args=args)
-    node = None
-    executor = (SingleThreadedExecutor() if os.environ.get("NCTF_EXECUTOR") == "single"
-                else EventsExecutor())
-    try:
-        node = ControllerNode()
-        executor.add_node(node)
-        while rclpy.ok():  # spin_once in a loop: EventsExecutor.spin() misses SIGINT
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass  # SIGINT / SIGTERM: a normal way to stop
-    finally:
-        executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    single = os.environ.get("NCTF_EXECUTOR") == "single"
+    return run_node(ControllerNode, SingleThreadedExecutor if single else EventsExecutor,
+                    args, spin_once_loop=not single)
 
 
 if __name__ == "__main__":

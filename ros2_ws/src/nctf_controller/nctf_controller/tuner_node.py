@@ -18,7 +18,6 @@ from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from nctf_msgs.msg import Progress
 from nctf_msgs.srv import (
     CheckStabilityLimit,
@@ -36,12 +35,13 @@ from nctf_msgs.srv import (
 )
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
 from . import experiments as ex
 from .design import Compensator, design_compensators, zeta_prac
 from .nct import Nct
+from .node_main import run_node
 from .procedure import (
     ProcedureConfig,
     paper_table,
@@ -441,21 +441,8 @@ class TunerNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = None
-    executor = MultiThreadedExecutor(num_threads=4)
-    try:
-        node = TunerNode()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass  # SIGINT / SIGTERM: a normal way to stop
-    finally:
-        executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    """Four threads: one runs the experiment, the others serve its client responses."""
+    return run_node(TunerNode, lambda: MultiThreadedExecutor(num_threads=4), args)
 
 
 if __name__ == "__main__":

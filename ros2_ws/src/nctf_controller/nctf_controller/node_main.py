@@ -1,0 +1,39 @@
+"""One `main()` body for this package's nodes: init, spin, clean stop on SIGINT/SIGTERM."""
+
+from __future__ import annotations
+
+import signal
+from collections.abc import Callable
+
+import rclpy
+from rclpy.executors import Executor, ExternalShutdownException
+
+
+def run_node(make_node: Callable[[], object], make_executor: Callable[[], Executor],
+             args=None, spin_once_loop: bool = False) -> int:
+    """Run a node until SIGINT/SIGTERM; exit code 0 for those normal stops.
+
+    spin_once_loop: spin with spin_once(0.1) in a loop, for rclpy's EventsExecutor whose
+    spin() does not return on SIGINT. During teardown a second SIGINT (ros2 launch sends
+    one after the terminal's) is ignored, so it cannot interrupt destroy_node.
+    """
+    rclpy.init(args=args)
+    node = None
+    executor = make_executor()
+    try:
+        node = make_node()
+        executor.add_node(node)
+        if spin_once_loop:
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+        else:
+            executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass  # SIGINT / SIGTERM: a normal way to stop
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
