@@ -181,6 +181,7 @@ class SimNode(Node):
         self._rt_since_cmd = 0  # realtime: ticks since the last fresh command
         self._rt_last_seen = -1
         self._rt_taken_tick = -1  # realtime: the tick (= sample it made) that took it
+        self._rt_current = 0.0  # realtime: current of the last fresh command (A)
         self.next_tick = time.perf_counter()
         self._truth_every = int(self.cfg["truth_every"])
         self.get_logger().info(
@@ -337,15 +338,19 @@ class SimNode(Node):
         the last one: missing), integrate one period, publish the next sample."""
         with self._lock:
             cmd = self._latest_cmd
-            if cmd is not None and cmd[0] != self._rt_last_seen:
+            limit = int(self.cfg["watchdog_samples"])
+            # Only a command answering one of the last `limit` samples is fresh: a stale
+            # one (delivered late, e.g. from a controller that has died since) neither
+            # feeds the watchdog nor drives the motor.
+            if cmd is not None and cmd[0] != self._rt_last_seen and self.k - cmd[0] < limit:
                 self._rt_last_seen, self._rt_since_cmd = cmd[0], 0
                 self._rt_taken_tick = self.k + 1
+                self._rt_current = cmd[1]
             else:
                 self._rt_since_cmd += 1
             if cmd is None or cmd[0] != self.k:
                 self._counters["missing"] += 1
-            current = cmd[1] if cmd is not None else 0.0
-            limit = int(self.cfg["watchdog_samples"])
+            current = self._rt_current
             if self._rt_since_cmd >= limit:
                 if self._rt_since_cmd == limit:
                     self._counters["watchdog"] += 1
