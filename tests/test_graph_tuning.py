@@ -107,3 +107,19 @@ def test_bad_requests_are_refused_with_a_reason_and_the_graph_keeps_running(
     assert all(g.alive().values())
     ok = client.call(ResetStage, "stage/reset", ResetStage.Request(position_m=5e-3))
     assert ok.success
+
+
+def test_a_refused_mode_change_leaves_the_gains_as_they_were():
+    from rcl_interfaces.srv import GetParameters
+
+    with Graph("auto", nodes=("sim", "controller"), time_mode="lockstep") as g:
+        client = GraphClient(g.domain)
+        try:
+            res = client.call(SetControllerMode, "controller/set_mode", SetControllerMode.Request(
+                mode="nctf", set_gains=True, kp_a_s_per_m=960.0, ki_a_per_m=1.0))
+            assert not res.success and "needs an NCT" in res.message
+            p = client.call(GetParameters, "/nctf_controller/get_parameters",
+                            GetParameters.Request(names=["kp_a_s_per_m"]))
+            assert p.values[0].double_value == 0.0
+        finally:
+            client.close()

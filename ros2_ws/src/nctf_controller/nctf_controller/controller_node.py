@@ -330,16 +330,19 @@ class ControllerNode(Node):
                 return res
             aborted = self._abort_run()
             saved = dict(self.cfg)
-            for r in self.set_parameters(gains):
-                if not r.successful:
-                    self.cfg = saved
-                    res.success, res.message, res.mode = False, r.reason, self.setup.mode
-                    return res
+            r = self.set_parameters_atomically(gains)  # all gains or none
+            if not r.successful:
+                self.cfg = saved
+                res.success, res.message, res.mode = False, r.reason, self.setup.mode
+                return res
             try:
                 self._apply(self._setup_for(req.mode, req.current_a))
                 self.reference_m = None  # hold the position measured at the next sample
                 self.last_k = -1  # and restart the velocity estimate there
             except ValueError as exc:
+                # a refused mode leaves the gains as they were, parameters included
+                self.set_parameters_atomically([rclpy.Parameter(p.name, value=saved[p.name])
+                                                for p in gains])
                 self.cfg = saved
                 res.success, res.message = False, f"mode {req.mode!r} refused: {exc}"
                 res.mode = self.setup.mode
