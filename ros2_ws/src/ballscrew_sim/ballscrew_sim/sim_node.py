@@ -454,6 +454,8 @@ def main(args=None) -> int:
     """Spin on rclpy's EventsExecutor (C++; several times less overhead per callback than
     the SingleThreadedExecutor, which decides the lockstep rate); NCTF_EXECUTOR=single
     selects the classic one."""
+    # SIGINT only shuts the context down: no KeyboardInterrupt inside a callback.
+    signal.signal(signal.SIGINT, lambda *_: None)
     rclpy.init(args=args)
     node = None
     executor = (SingleThreadedExecutor() if os.environ.get("NCTF_EXECUTOR") == "single"
@@ -467,6 +469,11 @@ def main(args=None) -> int:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # SIGINT / SIGTERM: a normal way to stop
+    except Exception:
+        if rclpy.ok():
+            raise
+        # a callback that was running when SIGINT shut the context down failed to
+        # publish: part of stopping, not an error
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second SIGINT (ros2 launch)
         executor.shutdown()

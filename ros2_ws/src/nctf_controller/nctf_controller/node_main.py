@@ -17,6 +17,9 @@ def run_node(make_node: Callable[[], object], make_executor: Callable[[], Execut
     spin() does not return on SIGINT. During teardown a second SIGINT (ros2 launch sends
     one after the terminal's) is ignored, so it cannot interrupt destroy_node.
     """
+    # SIGINT only shuts the context down (rclpy's handler chains to this no-op instead of
+    # raising KeyboardInterrupt inside whatever callback is running); the spin then ends.
+    signal.signal(signal.SIGINT, lambda *_: None)
     rclpy.init(args=args)
     node = None
     executor = make_executor()
@@ -30,6 +33,11 @@ def run_node(make_node: Callable[[], object], make_executor: Callable[[], Execut
             executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # SIGINT / SIGTERM: a normal way to stop
+    except Exception:
+        if rclpy.ok():
+            raise
+        # a callback that was running when SIGINT shut the context down failed to
+        # publish: part of stopping, not an error
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         executor.shutdown()
