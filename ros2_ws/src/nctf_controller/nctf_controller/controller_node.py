@@ -247,6 +247,12 @@ class ControllerNode(Node):
             res.success, res.message = False, f"run refused: {exc}"
             return res
         with self._lock:
+            if req.run_id in self.traces or any(
+                    r is not None and r.run_id == req.run_id
+                    for r in (self.armed[0] if self.armed else None,
+                              self.run.spec if self.run else None)):
+                res.success, res.message = True, f"run {req.run_id} already armed"
+                return res  # a caller retrying after a lost response
             if self.run is not None or self.armed is not None:
                 res.success, res.message = False, "run refused: another run is armed or going"
                 return res

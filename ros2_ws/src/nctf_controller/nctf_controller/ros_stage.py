@@ -9,6 +9,7 @@ made from the tuner's worker thread while the executor serves the responses on o
 from __future__ import annotations
 
 import itertools
+import os
 import threading
 import time
 from typing import Any
@@ -82,11 +83,20 @@ class RosStage:
         timeout_s = self.timeout_s if timeout_s is None else timeout_s
         if not client.wait_for_service(timeout_sec=timeout_s):
             raise StageError(f"service {client.srv_name} is not available: is that node up?")
-        done = threading.Event()
-        future = client.call_async(request)
-        future.add_done_callback(lambda _f: done.set())
-        if not done.wait(timeout_s):
+        # Idempotent calls are sent again if the answer does not come: on a saturated
+        # machine a DDS service response can be lost.
+        attempts = 3 if client in (self._start, self._get, self._release) else 1
+        for attempt in range(attempts):
+            done = threading.Event()
+            future = client.call_async(request)
+            future.add_done_callback(lambda _f, d=done: d.set())
+            if done.wait(timeout_s):
+                break
             client.remove_pending_request(future)
+            if attempt + 1 < attempts:
+                self.node.get_logger().warn(f"{client.srv_name}: no answer in {timeout_s} s, "
+                                            "asking again")
+                continue
             who = ("simulator" if client.srv_name.startswith("/stage") else
                    "controller" if client.srv_name.startswith("/controller") else "node")
             raise StageError(f"service {client.srv_name} did not answer within {timeout_s} s:"
@@ -116,7 +126,7 @@ class RosStage:
         idx, levels = change_points(ref)
         o = setup.options
         nct = o.get("nct")
-        run_id = f"{self.node.get_name()}-{next(self._ids)}"
+        run_id = f"{self.node.get_name()}-{os.getpid()}-{next(self._ids)}"  # unique per process
         req = StartRun.Request(
             run_id=run_id, mode=setup.mode, kp_a_s_per_m=float(o.get("kp", 0.0)),
             ki_a_per_m=float(o.get("ki", 0.0)), antiwindup=bool(o.get("antiwindup", True)),
