@@ -117,18 +117,28 @@ def test_lockstep_controller_killed_holds_and_reports_then_restart_resumes():
             assert res.success, res.message
             watch.spin_until(lambda: len(watch.states) > 2000, 30, "2000 samples")
             kill(g, "controller")
-            k_held, end = -1, time.monotonic() + 30
-            while watch.states[-1][0] != k_held:  # this client may lag: until it stands
+            # Where it holds is the simulator's own word: while nobody answers it resends
+            # the sample and stage/timing every lockstep_resend_s, `samples` standing and
+            # `missing_commands` growing. (This client's view may lag by thousands of
+            # samples and stall for a reliable retransmission, so it cannot decide that.)
+            rep, end = _timing(client), time.monotonic() + 30
+            while True:
+                last, rep = rep, _timing(client)
+                if rep.samples == last.samples and rep.missing_commands > last.missing_commands:
+                    break
                 assert time.monotonic() < end, "lockstep never stopped without a controller"
-                k_held = watch.states[-1][0]
-                watch.spin(1.0)
-            missing0 = _timing(client).missing_commands
+            k_held = rep.samples
             watch.spin(1.0)
+            later = _timing(client)
+            assert later.samples == k_held, "lockstep went on without a controller"
+            assert later.missing_commands > rep.missing_commands, "the hold is not reported"
+            # every sample up to the held one reaches this client, and none beyond it
+            watch.spin_until(lambda: watch.states[-1][0] >= k_held, 60, f"sample {k_held}")
+            watch.spin(0.5)
             held = [s for s in watch.states if s[0] >= k_held]
             assert {s[0] for s in held} == {k_held}, "lockstep went on without a controller"
+            assert len(held) > 1, "the held sample is not resent"
             assert len({s[1] for s in held}) == 1, "the table moved while held"
-            rep = _timing(client)
-            assert rep.missing_commands > missing0, "the hold is not reported"
             restart(g, "controller")
             watch.spin_until(lambda: watch.states[-1][0] > k_held + 1000, 60,
                              "lockstep resuming with the new controller")
