@@ -40,25 +40,26 @@ def measure(time_mode: str, seconds: float, executor: str) -> list[TimingStats]:
 
 
 def _collect(node, seconds: float) -> list[TimingStats]:
-    if True:
-        reports: list[TimingStats] = []
-        node.create_subscription(TimingStats, "stage/timing", reports.append, 100)
-        for srv, name, req in (
-            (LoadNct, "controller/load_nct",
-             LoadNct.Request(error_m=[1e-3], error_rate_m_s=[0.505], alpha_per_s=505.0)),
-            (SetControllerMode, "controller/set_mode",
-             SetControllerMode.Request(mode="nctf", set_gains=True, kp_a_s_per_m=962.0,
-                                       ki_a_per_m=1.27e5, antiwindup=True)),
-        ):
-            cli = node.create_client(srv, name)
-            if not cli.wait_for_service(timeout_sec=20):
-                raise RuntimeError(f"{name} not available")
-            fut = cli.call_async(req)
-            rclpy.spin_until_future_complete(node, fut, timeout_sec=10)
-        t_end = time.monotonic() + seconds
-        while time.monotonic() < t_end:
-            rclpy.spin_once(node, timeout_sec=0.05)
-        return reports
+    reports: list[TimingStats] = []
+    node.create_subscription(TimingStats, "stage/timing", reports.append, 100)
+    for srv, name, req in (
+        (LoadNct, "controller/load_nct",
+         LoadNct.Request(error_m=[1e-3], error_rate_m_s=[0.505], alpha_per_s=505.0)),
+        (SetControllerMode, "controller/set_mode",
+         SetControllerMode.Request(mode="nctf", set_gains=True, kp_a_s_per_m=962.0,
+                                   ki_a_per_m=1.27e5, antiwindup=True)),
+    ):
+        cli = node.create_client(srv, name)
+        if not cli.wait_for_service(timeout_sec=20):
+            raise RuntimeError(f"{name} not available")
+        fut = cli.call_async(req)
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=10)
+        if not fut.done() or not fut.result().success:
+            raise RuntimeError(f"{name}: {fut.result().message if fut.done() else 'no answer'}")
+    t_end = time.monotonic() + seconds
+    while time.monotonic() < t_end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return reports
 
 
 def main() -> int:

@@ -5,7 +5,7 @@ Maeda & Sato, Precision Engineering 32 (2008) 309-318, Section 6: zeta_prac (Eq.
 against the NCTF stability limit for a friction-free linear object with four dampings
 (Case 1, Fig. 18), the Fig. 2b plant with four Coulomb frictions (Case 2, Fig. 20) and
 the calibrated stage with four NCT inclinations (Case 3, Fig. 21); Fig. 19's 1 um steps
-at several margins of safety. The logic is nctf_controller.studies; this script runs it
+at several margins of safety. The logic is nctf_bringup.studies; this script runs it
 over `--jobs` worker processes with a progress bar on stderr, prints the summary table
 and, with `--out DIR`, writes results.json (and results.yaml if PyYAML is installed)
 and the PNG figures. `--quick` runs the same code on fewer objects and points.
@@ -21,11 +21,11 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-for pkg in ("ballscrew_sim", "nctf_controller"):
+for pkg in ("ballscrew_sim", "nctf_controller", "nctf_bringup"):
     sys.path.insert(0, str(ROOT / "ros2_ws/src" / pkg))
 
 import numpy as np  # noqa: E402
-from nctf_controller.studies import (  # noqa: E402
+from nctf_bringup.studies import (  # noqa: E402
     StudyConfig,
     StudyResults,
     format_summary,

@@ -1,0 +1,83 @@
+#!/usr/bin/env python3
+"""Fig. 13 study: how the windup overshoot and the time to reach +/-10 nm depend on what
+the paper leaves open (compensator C's omega_n T, the open-loop run behind the NCT, the
+winding resistance).
+
+The paper reports 9.3% overshoot without antiwindup and an unchanged time to reach
++/-10 nm; the emulation does not reproduce the second part (README, issue 4). Each row is
+the paper's procedure (open loop -> NCT, KPu search -> compensators at 60% margin ->
+the 20 mm step with and without antiwindup) on the in-process plant, through
+`nctf_controller.procedure.run_procedure`, with one thing changed.
+
+    python scripts/fig13_study.py [--jobs 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+for pkg in ("ballscrew_sim", "nctf_controller"):
+    sys.path.insert(0, str(ROOT / "ros2_ws/src" / pkg))
+
+from ballscrew_sim.params import StageParams  # noqa: E402
+from ballscrew_sim.plant import BallscrewPlant  # noqa: E402
+from nctf_controller.procedure import ProcedureConfig, run_procedure  # noqa: E402
+from nctf_controller.stage import InProcessStage  # noqa: E402
+
+BASE = replace(ProcedureConfig(), stability_check=False, resolution=False, step_heights_m=())
+"""The procedure up to Fig. 13 (no Fig. 9 check, no Fig. 15 series, no staircases)."""
+
+CASES: list[tuple[str, dict, dict]] = [
+    *[(f"C at omega_n T {wt}", {"compensators_omega_n_T": (0.02, 0.1, wt)}, {})
+      for wt in (0.25, 0.27, 0.28, 0.3, 0.33)],
+    *[(f"open loop {i:.0f} A for {t * 1e3:.0f} ms",
+       {"open_loop_current_a": i, "open_loop_duration_s": t}, {})
+      for i, t in ((2.0, 0.12), (4.0, 0.2), (6.0, 0.1))],
+    *[(f"winding {r:.0f} ohm", {}, {"winding_resistance_ohm": r}) for r in (1.0, 4.0)],
+]
+"""(label, ProcedureConfig changes, StageParams changes); the defaults are C at 0.3,
+6 A for 200 ms, 2 ohm."""
+
+
+def run_case(case: tuple[str, dict, dict]) -> tuple[str, float, float | None, float,
+                                                     float | None, float]:
+    label, cfg_changes, plant_changes = case
+    plant = BallscrewPlant(params=replace(StageParams(), **plant_changes), seed=1)
+    res = run_procedure(InProcessStage(plant), replace(BASE, **cfg_changes))
+    no_aw, aw = res.fig13["without"].metrics, res.fig13["with"].metrics
+    return (label, no_aw.overshoot, no_aw.reach_time_s, aw.overshoot, aw.reach_time_s,
+            res.open_loop.nct.rate_knots[-1])
+
+
+def _ms(t: float | None) -> str:
+    return "never" if t is None else f"{t * 1e3:.0f}"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes")
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    print(f"{'case':28s} {'NCT max':>9s} {'overshoot':>10s} {'reach':>7s} "
+          f"{'overshoot':>10s} {'reach':>7s} {'reach':>7s}")
+    print(f"{'':28s} {'[mm/s]':>9s} {'no AW':>10s} {'[ms]':>7s} {'AW':>10s} {'[ms]':>7s} "
+          f"{'ratio':>7s}")
+    with ProcessPoolExecutor(args.jobs) as pool:
+        for label, os_no, t_no, os_aw, t_aw, vmax in pool.map(run_case, CASES):
+            ratio = f"{t_no / t_aw:.2f}" if t_no is not None and t_aw else "-"
+            print(f"{label:28s} {vmax * 1e3:9.1f} {os_no * 100:9.2f}% {_ms(t_no):>7s} "
+                  f"{os_aw * 100:9.4f}% {_ms(t_aw):>7s} {ratio:>7s}", flush=True)
+    print(f"\nthe paper: 9.3% / under 0.01%, time to reach +/-10 nm unchanged "
+          f"({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
