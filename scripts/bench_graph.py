@@ -83,7 +83,9 @@ def main() -> int:
     missing = last.missing_commands - first.missing_commands
     print(f"realtime ({args.executor} executor): {n} samples, late {late} "
           f"({late / max(n, 1) * 100:.2f}%), missing {missing} ({missing / max(n, 1) * 100:.2f}%), "
-          f"watchdog trips {last.watchdog_trips}")
+          f"watchdog trips {last.watchdog_trips - first.watchdog_trips}; command latency "
+          f"mean {last.mean_command_latency_s * 1e6:.0f} us, max "
+          f"{last.max_command_latency_s * 1e3:.1f} ms")
     return 0
 
 

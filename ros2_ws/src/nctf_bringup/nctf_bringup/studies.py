@@ -46,7 +46,6 @@ import numpy as np
 from ballscrew_sim.linear_object import LinearObjectPlant
 from ballscrew_sim.params import SECTION6_TFMAX_NM, StageParams, friction_condition
 from ballscrew_sim.plant import BallscrewPlant
-
 from nctf_controller import experiments as ex
 from nctf_controller.design import linear_kpu, linear_zeta_limit, macro_model, pi_gains, zeta_prac
 from nctf_controller.nct import Nct, NctBuild, build_nct
