@@ -10,6 +10,16 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
+IDEMPOTENT = frozenset({
+    "controller/set_mode", "controller/load_nct", "controller/get_run",
+    "stage/reset", "stage/release", "stage/set_friction",
+})
+"""Services whose request may be sent twice with the same effect as once: `call` asks
+them again when no answer comes within `retry_s`. A DDS service response is sometimes
+lost on this 2-core machine (the server logged the request, the client never saw the
+reply), and a user's or a test's call should not hang on that. Experiments (tuner/*) and
+runs (controller/start_run, which has its own run id for this) are not in the set."""
+
 
 class GraphClient:
     """Calls services of a running graph with deadlines, from the test process."""
@@ -21,35 +31,50 @@ class GraphClient:
         self.node = rclpy.create_node("graph_test_client", context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self.retries = 0
+        """Requests sent again because an answer did not come (see IDEMPOTENT)."""
 
     def call(self, srv_type, name: str, request, timeout_s: float = 300.0,
-             poll: Callable[[], bool] | None = None, grace_s: float = 10.0):
+             poll: Callable[[], bool] | None = None, grace_s: float = 10.0,
+             retry_s: float = 10.0):
         """The service's response, or None if `poll()` (called twice a second while
         waiting) said the work is done and no response came within `grace_s` after.
 
         The poll is for long calls: under heavy load a DDS service response can be lost,
         and a caller that can see the result by other means (a file) should not hang.
+        A service in IDEMPOTENT is asked again every `retry_s` without an answer; the
+        first answer to any of the requests is the result.
         """
         client = self.node.create_client(srv_type, name)
+        futures = []
         try:
             if not client.wait_for_service(timeout_sec=30.0):
                 raise TimeoutError(f"service {name} not available")
-            future = client.call_async(request)
-            deadline = time.monotonic() + timeout_s
+            futures.append(client.call_async(request))
+            start = time.monotonic()
+            deadline, asked = start + timeout_s, start
             done_at = None
-            while not future.done():
+            while not any(f.done() for f in futures):
                 if not self.context.ok():  # SIGINT shut the context down
                     raise KeyboardInterrupt
                 now = time.monotonic()
                 if now > deadline:
-                    raise TimeoutError(f"{name} gave no answer in {timeout_s} s")
+                    raise TimeoutError(f"{name} gave no answer in {timeout_s} s"
+                                       f" ({len(futures)} requests)")
                 if done_at is not None and now > done_at + grace_s:
                     return None
+                if name.lstrip("/") in IDEMPOTENT and now > asked + retry_s:
+                    futures.append(client.call_async(request))
+                    asked = now
                 self.executor.spin_once(timeout_sec=0.5 if poll else 1.0)
                 if poll is not None and done_at is None and poll():
                     done_at = time.monotonic()
-            return future.result()
+            self.retries += len(futures) - 1
+            return next(f for f in futures if f.done()).result()
         finally:
+            for f in futures:
+                if not f.done():
+                    client.remove_pending_request(f)
             self.node.destroy_client(client)
 
     def subscribe(self, msg_type, topic: str, callback, depth: int = 100) -> None:

@@ -85,7 +85,8 @@ class RosStage:
             raise StageError(f"service {client.srv_name} is not available: is that node up?")
         # Idempotent calls are sent again if the answer does not come: on a saturated
         # machine a DDS service response can be lost.
-        attempts = 3 if client in (self._start, self._get, self._release) else 1
+        attempts = 3 if client in (self._start, self._get, self._release, self._reset,
+                                   self._friction) else 1
         for attempt in range(attempts):
             done = threading.Event()
             future = client.call_async(request)
