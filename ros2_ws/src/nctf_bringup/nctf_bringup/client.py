@@ -42,40 +42,43 @@ class GraphClient:
 
         The poll is for long calls: under heavy load a DDS service response can be lost,
         and a caller that can see the result by other means (a file) should not hang.
-        A service in IDEMPOTENT is asked again every `retry_s` without an answer; the
-        first answer to any of the requests is the result.
+        A service in IDEMPOTENT is asked again every `retry_s` without an answer, each
+        time from a new client: the replies that never came were handled by the server
+        (its log shows each request), so the server's reply writer had not matched this
+        client's reply reader; a new client is discovered afresh.
         """
-        client = self.node.create_client(srv_type, name)
-        futures = []
-        try:
-            if not client.wait_for_service(timeout_sec=30.0):
-                raise TimeoutError(f"service {name} not available")
-            futures.append(client.call_async(request))
-            start = time.monotonic()
-            deadline, asked = start + timeout_s, start
-            done_at = None
-            while not any(f.done() for f in futures):
-                if not self.context.ok():  # SIGINT shut the context down
-                    raise KeyboardInterrupt
-                now = time.monotonic()
-                if now > deadline:
-                    raise TimeoutError(f"{name} gave no answer in {timeout_s} s"
-                                       f" ({len(futures)} requests)")
-                if done_at is not None and now > done_at + grace_s:
-                    return None
-                if name.lstrip("/") in IDEMPOTENT and now > asked + retry_s:
-                    futures.append(client.call_async(request))
-                    asked = now
-                self.executor.spin_once(timeout_sec=0.5 if poll else 1.0)
-                if poll is not None and done_at is None and poll():
-                    done_at = time.monotonic()
-            self.retries += len(futures) - 1
-            return next(f for f in futures if f.done()).result()
-        finally:
-            for f in futures:
-                if not f.done():
-                    client.remove_pending_request(f)
-            self.node.destroy_client(client)
+        start = time.monotonic()
+        deadline = start + timeout_s
+        retry = name.lstrip("/") in IDEMPOTENT
+        requests, done_at = 0, None
+        while True:
+            client = self.node.create_client(srv_type, name)
+            try:
+                if not client.wait_for_service(timeout_sec=30.0):
+                    raise TimeoutError(f"service {name} not available")
+                future = client.call_async(request)
+                requests += 1
+                asked = time.monotonic()
+                while not future.done():
+                    if not self.context.ok():  # SIGINT shut the context down
+                        raise KeyboardInterrupt
+                    now = time.monotonic()
+                    if now > deadline:
+                        raise TimeoutError(f"{name} gave no answer in {timeout_s} s"
+                                           f" ({requests} requests)")
+                    if done_at is not None and now > done_at + grace_s:
+                        return None
+                    if retry and now > asked + retry_s:
+                        break
+                    self.executor.spin_once(timeout_sec=0.5 if poll else 1.0)
+                    if poll is not None and done_at is None and poll():
+                        done_at = time.monotonic()
+                if future.done():
+                    self.retries += requests - 1
+                    return future.result()
+                client.remove_pending_request(future)
+            finally:
+                self.node.destroy_client(client)
 
     def subscribe(self, msg_type, topic: str, callback, depth: int = 100) -> None:
         """Callbacks run while call() waits (e.g. the tuner's progress)."""
