@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import threading
 import time
 
 from graph_helpers import graph as graph_mod
@@ -43,6 +44,29 @@ def restart(g, key: str) -> None:
                                  cwd=g.run_dir)
     g.procs.append(graph_mod.Proc(spec, popen.pid, graph_mod.start_ticks(popen.pid), cmd,
                                   log, popen))
+
+
+def open_loop_in_background(domain: int, record_s: float
+                            ) -> tuple[threading.Thread, dict]:
+    """tuner/run_open_loop (1 A for 50 ms, then `record_s` of stage time), called from a
+    client of its own in a thread, so the test can act while it runs; the response lands
+    in out["res"]."""
+    from nctf_bringup.client import GraphClient
+    from nctf_msgs.srv import RunOpenLoop
+
+    out: dict = {}
+
+    def run() -> None:
+        c = GraphClient(domain)
+        try:
+            out["res"] = c.call(RunOpenLoop, "tuner/run_open_loop", RunOpenLoop.Request(
+                current_a=1.0, duration_s=0.05, record_s=record_s), 120)
+        finally:
+            c.close()
+
+    th = threading.Thread(target=run)
+    th.start()
+    return th, out
 
 
 def wait_service(client, srv_type, name: str, timeout_s: float = 60.0) -> None:

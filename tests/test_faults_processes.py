@@ -14,11 +14,17 @@
 from __future__ import annotations
 
 import re
-import threading
 import time
 
 import pytest
-from fault_helpers import StateWatch, kill, proc, restart, wait_service
+from fault_helpers import (
+    StateWatch,
+    kill,
+    open_loop_in_background,
+    proc,
+    restart,
+    wait_service,
+)
 from graph_helpers import Graph
 from nctf_bringup.bag.reader import BagReader
 from nctf_bringup.client import GraphClient
@@ -152,18 +158,7 @@ def test_simulator_restart_fails_the_running_experiment_clearly_and_the_next_one
     with Graph("auto", nodes=("sim", "controller", "tuner"), time_mode="lockstep") as g:
         client = GraphClient(g.domain)
         try:
-            out: dict = {}
-
-            def long_experiment() -> None:
-                c2 = GraphClient(g.domain)
-                try:
-                    out["res"] = c2.call(RunOpenLoop, "tuner/run_open_loop", RunOpenLoop.Request(
-                        current_a=1.0, duration_s=0.05, record_s=20.0), 120)
-                finally:
-                    c2.close()
-
-            th = threading.Thread(target=long_experiment)
-            th.start()
+            th, out = open_loop_in_background(g.domain, record_s=20.0)
             time.sleep(3.0)  # the experiment is under way (a 20 s stage-time record)
             kill(g, "sim")
             restart(g, "sim")

@@ -16,11 +16,10 @@ from __future__ import annotations
 import contextlib
 import math
 import random
-import threading
 import time
 
 import pytest
-from fault_helpers import StateWatch
+from fault_helpers import StateWatch, open_loop_in_background
 from graph_helpers import Graph, ros_env
 from nctf_bringup.client import GraphClient
 from nctf_msgs.msg import ControllerState
@@ -115,18 +114,7 @@ def test_unsafe_requests_are_refused_with_a_reason_and_leave_the_stage_idle(
 
 def test_a_second_experiment_while_one_runs_is_refused_naming_the_first(graph):
     g, client = graph
-    out: dict = {}
-
-    def first() -> None:
-        c2 = GraphClient(g.domain)
-        try:
-            out["res"] = c2.call(RunOpenLoop, "tuner/run_open_loop", RunOpenLoop.Request(
-                current_a=1.0, duration_s=0.05, record_s=3.0), 120)
-        finally:
-            c2.close()
-
-    th = threading.Thread(target=first)
-    th.start()
+    th, out = open_loop_in_background(g.domain, record_s=3.0)
     try:
         time.sleep(2.0)
         res = client.call(RunStep, "tuner/run_step",

@@ -69,13 +69,8 @@ NODE_PARAMS: dict[str, tuple[object, str]] = {
     "lockstep_resend_s": (0.5, "lockstep: republish the waiting sample after this wall time"),
 }
 
-
 _INT_PARAMS = ("watchdog_samples", "clock_every", "stats_every", "truth_every")
-
-
-def _stamp(t_s: float) -> Time:
-    sec, nsec = _sec_nsec(t_s)
-    return Time(sec=sec, nanosec=nsec)
+"""Counts in samples, >= 1; read per sample from attributes, refreshed on a change."""
 
 
 def _sec_nsec(t_s: float) -> tuple[int, int]:
@@ -183,8 +178,7 @@ class SimNode(Node):
         self._rt_last_seen = -1
         self._rt_taken_tick = -1  # realtime: the tick (= sample it made) that took it
         self._rt_current = 0.0  # realtime: current of the last fresh command (A)
-        self.next_tick = time.perf_counter()
-        self._truth_every = int(self.cfg["truth_every"])
+        self._refresh_counts()
         self.get_logger().info(
             f"ballscrew_sim up: {mode}, friction {self._condition}, "
             f"x0 {self.plant.sample().x_m * 1e3:.3f} mm, seed {self.plant.seed}")
@@ -227,10 +221,16 @@ class SimNode(Node):
         except (ValueError, TypeError, ArithmeticError) as exc:
             return SetParametersResult(successful=False, reason=str(exc) or repr(exc))
         self.cfg.update({k: v for k, v in changes.items() if k in NODE_PARAMS})
-        self._truth_every = int(self.cfg["truth_every"])
+        self._refresh_counts()
         if stage or "seed" in changes or "warm_up_energy_j" in changes:
             self._params_dirty = True  # a new plant at the next reset
         return SetParametersResult(successful=True)
+
+    def _refresh_counts(self) -> None:
+        """The per-sample code reads these instead of converting cfg values each time."""
+        self._publish_truth = bool(self.cfg["publish_truth"])
+        (self._watchdog, self._clock_every, self._stats_every,
+         self._truth_every) = (int(self.cfg[name]) for name in _INT_PARAMS)
 
     def _build_plant(self, condition: str) -> BallscrewPlant:
         base = from_flat(self._stage_values())
@@ -249,11 +249,11 @@ class SimNode(Node):
         self.pub_state.publish(cdr_state(sec, nsec, k, s.laser_m, enc,
                                          s.current_a, s.saturated, bool(s.fault), s.fault))
         self._sent_wall = time.perf_counter()
-        if self.cfg["publish_truth"] and k % self._truth_every == 0:
+        if self._publish_truth and k % self._truth_every == 0:
             self.pub_truth.publish(self._truth(s, sec, nsec, k))
-        if k % int(self.cfg["clock_every"]) == 0:
+        if k % self._clock_every == 0:
             self.pub_clock.publish(Clock(clock=Time(sec=sec, nanosec=nsec)))
-        if k % int(self.cfg["stats_every"]) == 0:
+        if k % self._stats_every == 0:
             self._publish_timing(Time(sec=sec, nanosec=nsec), k)
 
     def _truth(self, s, sec: int, nsec: int, k: int) -> bytes:
@@ -339,7 +339,7 @@ class SimNode(Node):
         the last one: missing), integrate one period, publish the next sample."""
         with self._lock:
             cmd = self._latest_cmd
-            limit = int(self.cfg["watchdog_samples"])
+            limit = self._watchdog
             # Only a command answering one of the last `limit` samples is fresh: a stale
             # one (delivered late, e.g. from a controller that has died since) neither
             # feeds the watchdog nor drives the motor.
@@ -429,7 +429,6 @@ class SimNode(Node):
         res.csd_n_m_s_per_rad = params.viscous_nms_per_rad
         res.message = f"friction {name}: Tfmax {res.tfmax_n_m} N m, Csd {res.csd_n_m_s_per_rad}"
         return res
-
 
 
 def spin_realtime(executor, node: SimNode) -> None:

@@ -43,12 +43,11 @@ class GraphClient:
         The poll is for long calls: under heavy load a DDS service response can be lost,
         and a caller that can see the result by other means (a file) should not hang.
         A service in IDEMPOTENT is asked again every `retry_s` without an answer, each
-        time from a new client: the replies that never came were handled by the server
-        (its log shows each request), so the server's reply writer had not matched this
-        client's reply reader; a new client is discovered afresh.
+        time from a new client: the lost replies seen so far were to requests the server
+        had handled (its log shows each one), so the reply path of that one client is
+        suspect (not traced inside Fast DDS); a new client is discovered afresh.
         """
-        start = time.monotonic()
-        deadline = start + timeout_s
+        deadline = time.monotonic() + timeout_s
         retry = name.lstrip("/") in IDEMPOTENT
         requests, done_at = 0, None
         while True:

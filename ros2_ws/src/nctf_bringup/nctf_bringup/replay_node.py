@@ -119,7 +119,6 @@ class ReplayNode(Node):
                 self.get_logger().warning(f"{name}: not every message acknowledged")
         return self.published
 
-
     def _publish(self, topic: str, data: bytes, tries: int = 100) -> None:
         """Publish, retrying while a reliable keep-all writer is blocked by a lagging
         reader (Fast DDS gives up after its blocking time and rclpy raises): a slow
