@@ -23,7 +23,6 @@ the simulator's time per sample.
 
 from __future__ import annotations
 
-import gc
 import math
 import os
 import signal
@@ -463,9 +462,6 @@ def main(args=None) -> int:
     try:
         node = SimNode()
         executor.add_node(node)
-        # Everything built so far lives as long as the process: take it out of the cyclic
-        # collector, whose full passes over it stalled a 5 kHz loop for 27-72 ms.
-        gc.freeze()
         if not node.lockstep:
             spin_realtime(executor, node)
         while rclpy.ok():  # spin_once in a loop: EventsExecutor.spin() misses SIGINT

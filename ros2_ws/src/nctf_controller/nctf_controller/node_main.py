@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import gc
 import signal
 from collections.abc import Callable
 
@@ -27,9 +26,6 @@ def run_node(make_node: Callable[[], object], make_executor: Callable[[], Execut
     try:
         node = make_node()
         executor.add_node(node)
-        # Everything built so far lives as long as the process: take it out of the cyclic
-        # collector, whose full passes over it stalled a 5 kHz loop for 27-72 ms.
-        gc.freeze()
         if spin_once_loop:
             while rclpy.ok():
                 executor.spin_once(timeout_sec=0.1)
