@@ -46,19 +46,30 @@ def restart(g, key: str) -> None:
                                   log, popen))
 
 
-def open_loop_in_background(domain: int, record_s: float
+def open_loop_in_background(domain: int, record_s: float, started_within_s: float = 90.0
                             ) -> tuple[threading.Thread, dict]:
     """tuner/run_open_loop (1 A for 50 ms, then `record_s` of stage time), called from a
     client of its own in a thread, so the test can act while it runs; the response lands
-    in out["res"]."""
+    in out["res"]. Returns once the tuner has said "started" on tuner/progress: a fixed
+    sleep is not enough, a new client's discovery alone can take seconds."""
     from nctf_bringup.client import GraphClient
+    from nctf_msgs.msg import Progress
     from nctf_msgs.srv import RunOpenLoop
 
     out: dict = {}
+    started = threading.Event()
+
+    def on_progress(m: Progress) -> None:
+        if m.experiment == "run_open_loop" and m.message == "started":
+            started.set()
 
     def run() -> None:
         c = GraphClient(domain)
         try:
+            sub = c.node.create_subscription(Progress, "tuner/progress", on_progress, 10)
+            end = time.monotonic() + started_within_s
+            while sub.get_publisher_count() < 1 and time.monotonic() < end:
+                time.sleep(0.05)
             out["res"] = c.call(RunOpenLoop, "tuner/run_open_loop", RunOpenLoop.Request(
                 current_a=1.0, duration_s=0.05, record_s=record_s), 120)
         finally:
@@ -66,6 +77,10 @@ def open_loop_in_background(domain: int, record_s: float
 
     th = threading.Thread(target=run)
     th.start()
+    if not started.wait(started_within_s):
+        th.join(timeout=150)
+        raise TimeoutError(f"tuner/run_open_loop not started within {started_within_s} s: "
+                           f"{out.get('res')}")
     return th, out
 
 

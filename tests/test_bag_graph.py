@@ -100,3 +100,38 @@ def test_replay_reproduces_the_recorded_stage_state_stream(recorded, graph_env, 
     replayed = [m.data for m in BagReader(copy).messages(["/stage/state"])]
     assert len(replayed) == len(original) == SAMPLES
     assert replayed == original
+
+
+def test_start_waits_for_matches_and_names_a_publisher_it_cannot_match(graph_env, tmp_path):
+    # A best-effort /reference publisher is in the graph but can never match the
+    # recorder's reliable subscription; a reliable /stage/state publisher can. The start
+    # must wait for both, give up on the first after match_timeout_s, and say so.
+    import time
+
+    from nctf_bringup.client import GraphClient
+    from nctf_msgs.msg import PositionReference, StageState
+    from nctf_msgs.srv import StartRecording, StopRecording
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    client = GraphClient(int(graph_env["ROS_DOMAIN_ID"]))
+    try:
+        with RosProcess([str(LIB / "recorder_node"), "--ros-args", "-p",
+                         "match_timeout_s:=2.0"], graph_env, tmp_path / "recorder.log",
+                        deadline_s=100) as rec:
+            client.node.create_publisher(PositionReference, "reference", QoSProfile(
+                depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+            state = client.node.create_publisher(StageState, "stage/state", 10)
+            end = time.monotonic() + 30
+            while state.get_subscription_count() < 1 and time.monotonic() < end:
+                client.executor.spin_once(timeout_sec=0.05)
+            assert state.get_subscription_count() == 1, rec.output()
+            res = client.call(StartRecording, "recorder/start",
+                              StartRecording.Request(bag_path=str(tmp_path / "bag")), 60)
+            assert res.success, res.message
+            late = res.message.split("not yet matched with every publisher: ")[-1]
+            assert "not yet matched" in res.message and late == "/reference", res.message
+            assert "waited 2." in res.message, res.message
+            assert client.call(StopRecording, "recorder/stop", StopRecording.Request(),
+                               60).success
+    finally:
+        client.close()

@@ -159,7 +159,7 @@ def test_simulator_restart_fails_the_running_experiment_clearly_and_the_next_one
         client = GraphClient(g.domain)
         try:
             th, out = open_loop_in_background(g.domain, record_s=20.0)
-            time.sleep(3.0)  # the experiment is under way (a 20 s stage-time record)
+            time.sleep(1.0)  # into the 20 s stage-time record
             kill(g, "sim")
             restart(g, "sim")
             th.join(timeout=150)

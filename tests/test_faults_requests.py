@@ -116,7 +116,6 @@ def test_a_second_experiment_while_one_runs_is_refused_naming_the_first(graph):
     g, client = graph
     th, out = open_loop_in_background(g.domain, record_s=3.0)
     try:
-        time.sleep(2.0)
         res = client.call(RunStep, "tuner/run_step",
                           RunStep.Request(relative=True, step_m=1e-6), 30)
         assert not res.success

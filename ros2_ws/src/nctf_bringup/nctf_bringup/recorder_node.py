@@ -39,6 +39,8 @@ _PARAMS: dict[str, tuple[Any, str]] = {
     "chunk_size": (1 << 20, "uncompressed bytes per MCAP chunk"),
     "stop_timeout_s": (5.0, "longest wait for in-flight messages on stop (s, wall)"),
     "stop_quiet_s": (0.1, "stop closes once no message came for this long (s, wall)"),
+    "match_timeout_s": (10.0, "longest wait on start for the subscriptions to match every "
+                              "publisher the graph knows of (s, wall)"),
 }
 
 
@@ -125,6 +127,9 @@ class RecorderNode(Node):
                     return False, f"unknown topic {t}: not a project topic, not in graph", ""
                 self._specs[t] = TopicSpec(found[0])
                 self._subscribe(t)
+        t0 = time.monotonic()
+        late = self._wait_matched(names, float(self.get_parameter("match_timeout_s").value))
+        waited_s = time.monotonic() - t0
         if not bag_path:
             stamp = time.strftime("%Y%m%d_%H%M%S")
             bag_path = str(Path(self.get_parameter("bag_dir").value) / f"nctf_{stamp}")
@@ -136,7 +141,30 @@ class RecorderNode(Node):
                                        chunk_size=int(self.get_parameter("chunk_size").value))
         except (WriterError, OSError) as exc:
             return False, f"cannot open {bag_path}: {exc}", bag_path
-        return True, f"recording {len(names)} topics to {bag_path}", bag_path
+        text = f"recording {len(names)} topics to {bag_path}"
+        if waited_s > 0.05:
+            text += f" (waited {waited_s:.2f} s for the subscriptions to match)"
+        if late:
+            text += f"; not yet matched with every publisher: {', '.join(late)}"
+            self.get_logger().warning(text)
+        return True, text, bag_path
+
+    def _unmatched(self, topics: list[str]) -> list[str]:
+        """Topics whose subscription has matched fewer publishers than the graph lists."""
+        return [t for t in topics
+                if self._subs[t].get_publisher_count() < self.count_publishers(t)]
+
+    def _wait_matched(self, topics: list[str], timeout_s: float) -> list[str]:
+        """Wait until every publisher the graph knows of is matched (DDS matches endpoints
+        on its own threads, so polling here needs no executor); returns those still late.
+
+        Without this a start right after discovery can miss the first seconds of a
+        5 kHz stream: the graph lists the simulator before its writer is matched.
+        """
+        end = time.monotonic() + timeout_s
+        while (late := self._unmatched(topics)) and time.monotonic() < end:
+            time.sleep(0.01)
+        return late
 
     def _on_start(self, request: StartRecording.Request, response: StartRecording.Response
                   ) -> StartRecording.Response:

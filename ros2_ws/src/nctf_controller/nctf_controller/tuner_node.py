@@ -129,6 +129,7 @@ class TunerNode(Node):
                 bag = self._record_start(name)
                 self.stage.group = name
                 self.stage.mark_group(name, "start", {}, True)
+                self._progress(name, "started", 0.0)
                 result = fn(req, res)
                 self.stage.mark_group(name, "stop", result, True)
                 res.success = True
