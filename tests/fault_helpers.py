@@ -84,6 +84,27 @@ def open_loop_in_background(domain: int, record_s: float, started_within_s: floa
     return th, out
 
 
+def wait_controller_mode(client, mode: str, timeout_s: float = 90.0) -> None:
+    """Return once controller/state reports `mode` (a tuner run is going, not just asked
+    for). Best effort and shallow, so this watcher never holds the controller back."""
+    from nctf_msgs.msg import ControllerState
+
+    seen = threading.Event()
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+    sub = client.node.create_subscription(
+        ControllerState, "controller/state",
+        lambda m: seen.set() if m.mode == mode else None, qos)
+    try:
+        end = time.monotonic() + timeout_s
+        while not seen.is_set():
+            if time.monotonic() > end:
+                raise TimeoutError(f"controller/state never reported mode {mode!r} "
+                                   f"within {timeout_s} s")
+            client.executor.spin_once(timeout_sec=0.05)
+    finally:
+        client.node.destroy_subscription(sub)
+
+
 def wait_service(client, srv_type, name: str, timeout_s: float = 60.0) -> None:
     cli = client.node.create_client(srv_type, name)
     try:

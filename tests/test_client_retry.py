@@ -1,9 +1,10 @@
 """GraphClient asks an idempotent service again while no answer comes, and only then.
 
 A server in this process (its own context, on a private domain) answers the first
-request of each service only after 2 s, as a reply that is slow or lost. (A reply cannot
-be dropped from rclpy's side: an executor takes no new request from a service while one
-of its callbacks is pending, so the later requests queue behind the first.)
+request of each service only after 6 s, as a reply that is slow or lost, and the later
+ones at once (a multithreaded executor with a reentrant group, so they do not queue
+behind the first). A reply cannot be dropped on purpose from rclpy's side; holding it
+back stands in for that.
 """
 
 from __future__ import annotations
@@ -16,10 +17,11 @@ import rclpy
 from graph_helpers import domain_id
 from nctf_bringup.client import GraphClient
 from nctf_msgs.srv import RunStep, SetControllerMode
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 
-SLOW_S = 2.0
+SLOW_S = 6.0
 
 
 @pytest.fixture()
@@ -30,6 +32,7 @@ def lossy_server():
         rclpy.init(context=ctx, domain_id=domain)
         node = rclpy.create_node("lossy_server", context=ctx)
         seen: dict[str, int] = {}
+        answered: list[int] = []
 
         def lossy(name: str):
             def serve(_req, res):
@@ -38,18 +41,25 @@ def lossy_server():
                 if n == 1:
                     time.sleep(SLOW_S)
                 res.success, res.message = True, f"answer to request {n}"
+                answered.append(n)
                 return res
             return serve
 
-        node.create_service(SetControllerMode, "controller/set_mode", lossy("set_mode"))
-        node.create_service(RunStep, "tuner/run_step", lossy("run_step"))
-        executor = SingleThreadedExecutor(context=ctx)
+        group = ReentrantCallbackGroup()
+        node.create_service(SetControllerMode, "controller/set_mode", lossy("set_mode"),
+                            callback_group=group)
+        node.create_service(RunStep, "tuner/run_step", lossy("run_step"),
+                            callback_group=group)
+        executor = MultiThreadedExecutor(num_threads=4, context=ctx)
         executor.add_node(node)
         spin = threading.Thread(target=lambda: executor.spin(), daemon=True)
         spin.start()
         try:
             yield domain, seen
         finally:
+            end = time.monotonic() + SLOW_S + 5  # let the held-back answers go out first
+            while len(answered) < sum(seen.values()) and time.monotonic() < end:
+                time.sleep(0.1)
             executor.shutdown()
             node.destroy_node()
             rclpy.try_shutdown(context=ctx)
@@ -61,13 +71,14 @@ def test_idempotent_service_is_asked_again_and_the_first_answer_is_the_result(
     domain, seen = lossy_server
     client = GraphClient(domain)
     try:
+        t0 = time.monotonic()
         res = client.call(SetControllerMode, "controller/set_mode",
                           SetControllerMode.Request(mode="idle"), timeout_s=30.0, retry_s=0.5)
-        # asked again, from a new client, while the first request is being handled;
-        # the first answer after that goes to the newest client
-        assert res.message.startswith("answer to request ")
-        assert int(res.message.split()[-1]) >= 2
-        assert 1 <= client.retries <= SLOW_S / 0.5 + 1
+        # asked again from a new participant while the first is held back: the answer
+        # is a later request's, long before the first one's would have come
+        assert int(res.message.split()[-1]) >= 2, res.message
+        assert client.retries >= 1 and seen["set_mode"] >= 2
+        assert time.monotonic() - t0 < SLOW_S, "the held-back first answer was awaited"
     finally:
         client.close()
 

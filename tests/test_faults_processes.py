@@ -23,6 +23,7 @@ from fault_helpers import (
     open_loop_in_background,
     proc,
     restart,
+    wait_controller_mode,
     wait_service,
 )
 from graph_helpers import Graph
@@ -39,23 +40,36 @@ pytestmark = pytest.mark.slow
 WATCHDOG = 50
 
 
-def _timing(client, timeout_s=10.0) -> TimingStats:
-    got: list[TimingStats] = []
-    sub = client.node.create_subscription(TimingStats, "stage/timing", got.append, 10)
-    try:
+class TimingWatch:
+    """stage/timing from one subscription held for the whole test: one made at the
+    moment of asking must first be discovered, which under load took more than 10 s.
+    Its queue is one deep, so what waits in it while the test is not spinning is the
+    latest report, never a backlog of old ones."""
+
+    def __init__(self, client) -> None:
+        self.client = client
+        self.got: list[TimingStats] = []
+        client.node.create_subscription(TimingStats, "stage/timing", self.got.append, 1)
+
+    def next(self, timeout_s: float = 30.0) -> TimingStats:
+        """The next report published after this call began (the queued one, older, is
+        taken first and skipped)."""
+        n0 = -1
+        while n0 != len(self.got):
+            n0 = len(self.got)
+            self.client.executor.spin_once(timeout_sec=0.01)
         end = time.monotonic() + timeout_s
-        while not got and time.monotonic() < end:
-            client.executor.spin_once(timeout_sec=0.05)
-    finally:
-        client.node.destroy_subscription(sub)
-    assert got, "no stage/timing report"
-    return got[-1]
+        while len(self.got) <= n0:
+            assert time.monotonic() < end, f"no stage/timing report in {timeout_s} s"
+            self.client.executor.spin_once(timeout_sec=0.05)
+        return self.got[-1]
 
 
 def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_resumes():
     with Graph("auto", nodes=("sim", "controller"), time_mode="realtime",
                sim_params={"watchdog_samples": WATCHDOG, "initial_position_m": 10e-3}) as g:
         client = GraphClient(g.domain)
+        timing = TimingWatch(client)
         watch = StateWatch(g.domain)
         try:
             # a move that would run into the upper end stop if nobody stopped it
@@ -87,7 +101,7 @@ def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_re
             assert max(s[1] for s in moving) - min(s[1] for s in moving) < 20e-9, \
                 "the table still moves 0.9 s after the watchdog"
             assert 10e-3 < end[1] < 50e-3
-            assert _timing(client).watchdog_trips >= 1
+            assert timing.next().watchdog_trips >= 1
             print(f"last command (answering sample {last_cmd}) taken at tick {taken}; 0 A "
                   f"applied from sample {zero} ({zero - taken} samples later); table at rest "
                   f"at {end[1] * 1e3:.3f} mm; "
@@ -95,17 +109,20 @@ def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_re
             # a new controller takes over (idle: 0 A) and answers every sample again
             restart(g, "controller")
             wait_service(client, SetControllerMode, "controller/set_mode")
-            n0 = len(watch.commands)
+            n0, before = len(watch.commands), timing.next()
 
             def resumed() -> bool:
-                # this client may lag on a loaded machine; the simulator's log also shows
-                # it (a later watchdog line whose last command came after the kill)
-                if len(watch.commands) - n0 > 1000:
-                    return True
-                later = re.findall(r"taken at tick (\d+)\)", proc(g, "sim").log.read_text())
-                return any(int(t) > n_trip for t in later)
+                # the simulator's word first: samples that got their command on time, or
+                # late commands, since the restart (the dead controller gave neither);
+                # then this client's own view, which may lag on a loaded machine
+                timing.client.executor.spin_once(timeout_sec=0)
+                now = timing.got[-1]
+                answered = (now.samples - before.samples) - (
+                    now.missing_commands - before.missing_commands) + (
+                    now.late_commands - before.late_commands)
+                return answered > 1000 or len(watch.commands) - n0 > 1000
 
-            watch.spin_until(resumed, 60, "commands from the new controller")
+            watch.spin_until(resumed, 120, "commands from the new controller")
             assert all(g.alive().values())
         finally:
             watch.close()
@@ -116,6 +133,7 @@ def test_lockstep_controller_killed_holds_and_reports_then_restart_resumes():
     with Graph("auto", nodes=("sim", "controller"), time_mode="lockstep",
                sim_params={"lockstep_resend_s": 0.2}) as g:
         client = GraphClient(g.domain)
+        timing = TimingWatch(client)
         watch = StateWatch(g.domain)
         try:
             res = client.call(SetControllerMode, "controller/set_mode",
@@ -127,15 +145,15 @@ def test_lockstep_controller_killed_holds_and_reports_then_restart_resumes():
             # the sample and stage/timing every lockstep_resend_s, `samples` standing and
             # `missing_commands` growing. (This client's view may lag by thousands of
             # samples and stall for a reliable retransmission, so it cannot decide that.)
-            rep, end = _timing(client), time.monotonic() + 30
+            rep, end = timing.next(), time.monotonic() + 30
             while True:
-                last, rep = rep, _timing(client)
+                last, rep = rep, timing.next()
                 if rep.samples == last.samples and rep.missing_commands > last.missing_commands:
                     break
                 assert time.monotonic() < end, "lockstep never stopped without a controller"
             k_held = rep.samples
             watch.spin(1.0)
-            later = _timing(client)
+            later = timing.next()
             assert later.samples == k_held, "lockstep went on without a controller"
             assert later.missing_commands > rep.missing_commands, "the hold is not reported"
             # every sample up to the held one reaches this client, and none beyond it
@@ -159,7 +177,7 @@ def test_simulator_restart_fails_the_running_experiment_clearly_and_the_next_one
         client = GraphClient(g.domain)
         try:
             th, out = open_loop_in_background(g.domain, record_s=20.0)
-            time.sleep(1.0)  # into the 20 s stage-time record
+            wait_controller_mode(client, "open_loop")  # the run is going
             kill(g, "sim")
             restart(g, "sim")
             th.join(timeout=150)
@@ -189,22 +207,27 @@ def test_recorder_killed_mid_recording_leaves_a_readable_bag_with_bounded_report
     with Graph("auto", nodes=("sim", "controller", "recorder"), time_mode="lockstep",
                params_files=[params]) as g:
         client = GraphClient(g.domain)
+        timing = TimingWatch(client)
         try:
             client.call(SetControllerMode, "controller/set_mode",
                         SetControllerMode.Request(mode="open_loop", current_a=0.0))
             time.sleep(5.0)
-            k_kill = _timing(client).samples
+            k_kill = timing.next().samples
             kill(g, "recorder")
             time.sleep(0.5)
-            k_after = _timing(client).samples  # the stage was at most here at the kill
+            k_after = timing.next().samples  # the stage was at most here at the kill
         finally:
             client.close()
     r = BagReader(bag)
     assert r.problems, "the damage must be reported"
     ks = [int.from_bytes(m.data[20:28], "little") for m in r.messages(["/stage/state"])]
     assert ks, f"nothing readable: {r.problems}"
+    # lockstep resends the waiting sample while no answer comes (the controller starting
+    # up): a repeat of the sample just before, not a gap
+    ks = [k for i, k in enumerate(ks) if i == 0 or k != ks[i - 1]]
     assert ks == list(range(ks[0], ks[0] + len(ks))), "gaps inside the readable part"
     lost = k_after - ks[-1]  # an upper bound: the kill came before k_after
+    assert lost >= 0, f"the bag has sample {ks[-1]}, after the stage's {k_after}"
     # bound: one 1 MiB chunk (~2100 samples of the four per-sample topics) plus what the
     # recorder had not yet taken (its lag) when it died
     print(f"bag readable up to sample {ks[-1]} (recording began at {ks[0]}); killed near "

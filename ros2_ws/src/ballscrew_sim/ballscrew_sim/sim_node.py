@@ -40,6 +40,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
@@ -430,7 +431,7 @@ class SimNode(Node):
         return res
 
 
-def spin_realtime(executor, node: SimNode) -> None:
+def spin_realtime(executor, node: SimNode, stop: threading.Event) -> None:
     """Realtime: ticks at 5 kHz of wall time between executor events, in one thread.
 
     Between ticks the executor waits for events (commands, services) until the next
@@ -438,7 +439,7 @@ def spin_realtime(executor, node: SimNode) -> None:
     machine stalled), the schedule restarts from now rather than racing to catch up."""
     T = node.plant.params.sample_period_s
     next_t = time.perf_counter() + T
-    while rclpy.ok():
+    while rclpy.ok() and not stop.is_set():
         now = time.perf_counter()
         if now >= next_t:
             node.realtime_tick()
@@ -453,9 +454,13 @@ def main(args=None) -> int:
     """Spin on rclpy's EventsExecutor (C++; several times less overhead per callback than
     the SingleThreadedExecutor, which decides the lockstep rate); NCTF_EXECUTOR=single
     selects the classic one."""
-    # SIGINT only shuts the context down: no KeyboardInterrupt inside a callback.
-    signal.signal(signal.SIGINT, lambda *_: None)
-    rclpy.init(args=args)
+    # SIGINT/SIGTERM only set a flag, read by the loops between callbacks; the node is
+    # torn down before the context (rclpy's own handler shut the context down under a
+    # running callback, whose publish then failed with a [FATAL] log)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = (SingleThreadedExecutor() if os.environ.get("NCTF_EXECUTOR") == "single"
                 else EventsExecutor())
@@ -463,8 +468,8 @@ def main(args=None) -> int:
         node = SimNode()
         executor.add_node(node)
         if not node.lockstep:
-            spin_realtime(executor, node)
-        while rclpy.ok():  # spin_once in a loop: EventsExecutor.spin() misses SIGINT
+            spin_realtime(executor, node, stop)
+        while rclpy.ok() and not stop.is_set():  # EventsExecutor.spin() misses SIGINT
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # SIGINT / SIGTERM: a normal way to stop

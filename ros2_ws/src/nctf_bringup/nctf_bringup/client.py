@@ -24,11 +24,12 @@ runs (controller/start_run, which has its own run id for this) are not in the se
 class GraphClient:
     """Calls services of a running graph with deadlines, from the test process."""
 
-    def __init__(self, domain: int) -> None:
+    def __init__(self, domain: int, name: str = "graph_test_client") -> None:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        self.domain = domain
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
-        self.node = rclpy.create_node("graph_test_client", context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.retries = 0
@@ -43,41 +44,55 @@ class GraphClient:
         The poll is for long calls: under heavy load a DDS service response can be lost,
         and a caller that can see the result by other means (a file) should not hang.
         A service in IDEMPOTENT is asked again every `retry_s` without an answer, each
-        time from a new client: the lost replies seen so far were to requests the server
-        had handled (its log shows each one), so the reply path of that one client is
-        suspect (not traced inside Fast DDS); a new client is discovered afresh.
+        time from a new participant (its own context), while the first request stays
+        pending: in the lost replies seen so far the server had handled every request,
+        and 30 new clients of one participant got no reply either, so what failed was
+        that participant's path from the server (not traced inside Fast DDS).
         """
         deadline = time.monotonic() + timeout_s
         retry = name.lstrip("/") in IDEMPOTENT
+        first = self.node.create_client(srv_type, name)
+        spare: GraphClient | None = None
         requests, done_at = 0, None
-        while True:
-            client = self.node.create_client(srv_type, name)
-            try:
-                if not client.wait_for_service(timeout_sec=30.0):
-                    raise TimeoutError(f"service {name} not available")
-                future = client.call_async(request)
-                requests += 1
-                asked = time.monotonic()
-                while not future.done():
-                    if not self.context.ok():  # SIGINT shut the context down
-                        raise KeyboardInterrupt
-                    now = time.monotonic()
-                    if now > deadline:
-                        raise TimeoutError(f"{name} gave no answer in {timeout_s} s"
-                                           f" ({requests} requests)")
-                    if done_at is not None and now > done_at + grace_s:
-                        return None
-                    if retry and now > asked + retry_s:
-                        break
-                    self.executor.spin_once(timeout_sec=0.5 if poll else 1.0)
-                    if poll is not None and done_at is None and poll():
-                        done_at = time.monotonic()
-                if future.done():
-                    self.retries += requests - 1
-                    return future.result()
-                client.remove_pending_request(future)
-            finally:
-                self.node.destroy_client(client)
+        try:
+            if not first.wait_for_service(timeout_sec=30.0):
+                raise TimeoutError(f"service {name} not available")
+            futures = [first.call_async(request)]
+            requests, asked = 1, time.monotonic()
+            while True:
+                for f in futures:
+                    if f.done():
+                        self.retries += requests - 1
+                        return f.result()
+                if not self.context.ok():  # SIGINT shut the context down
+                    raise KeyboardInterrupt
+                now = time.monotonic()
+                if now > deadline:
+                    raise TimeoutError(f"{name} gave no answer in {timeout_s} s"
+                                       f" ({requests} requests)")
+                if done_at is not None and now > done_at + grace_s:
+                    return None
+                if retry and now > asked + retry_s:
+                    if spare is not None:
+                        spare.close()
+                        futures = futures[:1]
+                    spare = GraphClient(self.domain, f"{self.node.get_name()}_retry")
+                    cli = spare.node.create_client(srv_type, name)
+                    if cli.wait_for_service(timeout_sec=max(0.1, min(30.0, deadline - now))):
+                        futures.append(cli.call_async(request))
+                        requests += 1
+                    asked = time.monotonic()
+                wait_s = 0.5 if poll else 1.0
+                if spare is not None:
+                    wait_s = 0.1
+                    spare.executor.spin_once(timeout_sec=wait_s)
+                self.executor.spin_once(timeout_sec=wait_s)
+                if poll is not None and done_at is None and poll():
+                    done_at = time.monotonic()
+        finally:
+            self.node.destroy_client(first)
+            if spare is not None:
+                spare.close()
 
     def subscribe(self, msg_type, topic: str, callback, depth: int = 100) -> None:
         """Callbacks run while call() waits (e.g. the tuner's progress)."""

@@ -154,16 +154,20 @@ class ControllerNode(Node):
             if k == self.last_k:  # the stage resent a sample: answer again, do not step
                 self.pub_cmd.publish(cdr_command(sec, nsec, k, self.last_cmd))
                 return
+            restarted = 0 <= k < self.last_k  # the simulator's index never goes back
+            if restarted and self.armed is not None:
+                self._fail_armed(f"simulator restarted (sample index went back from "
+                                 f"{self.last_k} to {k}) after the run was armed")
             if self.armed is not None and (self.armed[1] < 0 or k >= self.armed[1]):
                 self._start_run(x, k)
             elif k != self.last_k + 1:
                 if self.last_k >= 0:
                     why = (f"simulator restarted (sample index went back from {self.last_k}"
-                           f" to {k})" if k < self.last_k else
+                           f" to {k})" if restarted else
                            f"stage sample gap ({self.last_k} -> {k}): stage reset mid-run")
                     if self.run is not None:
                         self._finish_run(why)
-                    elif k < self.last_k:
+                    elif restarted:
                         self.get_logger().warn(f"{why}; controller state reset")
                 self.core.reset(x)  # first sample seen, or the stage restarted
             run = self.run
@@ -211,12 +215,26 @@ class ControllerNode(Node):
         if fault:
             run.fault = fault
             self.get_logger().error(f"run {run.spec.run_id}: {fault}")
-        self.traces[run.spec.run_id] = run
-        while len(self.traces) > MAX_TRACES:
-            self.traces.pop(next(iter(self.traces)))
+        self._keep_trace(run)
         self.run = None
         self.reference_m = run.spec.reference_m[-1]
         self._apply(self._restore or ControlSetup(IDLE))
+
+    def _fail_armed(self, why: str) -> None:
+        """End the armed run unstarted: its start index was on the timeline of a
+        simulator that is gone, so it must not start on the new one's. Its trace (no
+        samples, fault `why`) tells the tuner what happened."""
+        spec, start = self.armed
+        self.armed = None
+        run = Run(spec, start)
+        run.fault = f"not started: {why}"
+        self.get_logger().error(f"run {spec.run_id}: {run.fault}")
+        self._keep_trace(run)
+
+    def _keep_trace(self, run: Run) -> None:
+        self.traces[run.spec.run_id] = run
+        while len(self.traces) > MAX_TRACES:
+            self.traces.pop(next(iter(self.traces)))
 
     def _abort_run(self) -> str:
         """Idle is the safe stop and is never refused: it ends an armed or going run

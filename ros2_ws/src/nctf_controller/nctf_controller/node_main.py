@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import signal
+import threading
 from collections.abc import Callable
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
 
 
 def run_node(make_node: Callable[[], object], make_executor: Callable[[], Executor],
@@ -14,20 +16,29 @@ def run_node(make_node: Callable[[], object], make_executor: Callable[[], Execut
     """Run a node until SIGINT/SIGTERM; exit code 0 for those normal stops.
 
     spin_once_loop: spin with spin_once(0.1) in a loop, for rclpy's EventsExecutor whose
-    spin() does not return on SIGINT. During teardown a second SIGINT (ros2 launch sends
-    one after the terminal's) is ignored, so it cannot interrupt destroy_node.
+    spin() does not return on SIGINT. The signal then only sets a flag that the loop
+    reads between callbacks, and the node is torn down before the context: with rclpy's
+    own handler the context went down under a running 5 kHz callback, whose publish
+    failed with a [FATAL] "publisher's context is invalid" on every other stop. During
+    teardown a second SIGINT (ros2 launch sends one after the terminal's) is ignored.
     """
-    # SIGINT only shuts the context down (rclpy's handler chains to this no-op instead of
-    # raising KeyboardInterrupt inside whatever callback is running); the spin then ends.
-    signal.signal(signal.SIGINT, lambda *_: None)
-    rclpy.init(args=args)
+    stop = threading.Event()
+    if spin_once_loop:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    else:
+        # SIGINT only shuts the context down (rclpy's handler chains to this no-op
+        # instead of raising KeyboardInterrupt inside whatever callback is running)
+        signal.signal(signal.SIGINT, lambda *_: None)
+        rclpy.init(args=args)
     node = None
     executor = make_executor()
     try:
         node = make_node()
         executor.add_node(node)
         if spin_once_loop:
-            while rclpy.ok():
+            while rclpy.ok() and not stop.is_set():
                 executor.spin_once(timeout_sec=0.1)
         else:
             executor.spin()

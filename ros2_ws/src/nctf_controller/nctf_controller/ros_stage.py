@@ -81,8 +81,11 @@ class RosStage:
 
     def _call(self, client, request, timeout_s: float | None = None):
         timeout_s = self.timeout_s if timeout_s is None else timeout_s
+        who = ("simulator" if client.srv_name.startswith("/stage") else
+               "controller" if client.srv_name.startswith("/controller") else "node")
         if not client.wait_for_service(timeout_sec=timeout_s):
-            raise StageError(f"service {client.srv_name} is not available: is that node up?")
+            raise StageError(f"service {client.srv_name} is not available within "
+                             f"{timeout_s} s: {who} not up (stopped or restarting?)")
         # Idempotent calls are sent again if the answer does not come: on a saturated
         # machine a DDS service response can be lost.
         attempts = 3 if client in (self._start, self._get, self._release, self._reset,
@@ -98,8 +101,6 @@ class RosStage:
                 self.node.get_logger().warn(f"{client.srv_name}: no answer in {timeout_s} s, "
                                             "asking again")
                 continue
-            who = ("simulator" if client.srv_name.startswith("/stage") else
-                   "controller" if client.srv_name.startswith("/controller") else "node")
             raise StageError(f"service {client.srv_name} did not answer within {timeout_s} s:"
                              f" {who} not answering (stopped or restarted?)")
         res = future.result()
