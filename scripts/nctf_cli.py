@@ -107,21 +107,22 @@ def print_response(res, args: argparse.Namespace) -> int:
 
 # -- the client ------------------------------------------------------------------------
 class Client:
-    """One rclpy node; calls with deadlines; clear errors when the graph is not there."""
+    """One participant (nctf_bringup.client.GraphClient: deadlines, idempotent services
+    asked again); clear errors when the graph is not there."""
 
     def __init__(self, args: argparse.Namespace) -> None:
-        import rclpy
-        from rclpy.node import Node
+        from nctf_bringup.client import GraphClient
 
-        self.rclpy = rclpy
         self.args = args
-        rclpy.init(domain_id=args.domain_id)
-        self.node = Node(f"_nctf_cli_{os.getpid()}")  # hidden: "_" prefix
+        self.gc = GraphClient(args.domain_id, f"_nctf_cli_{os.getpid()}")  # "_": hidden
+        self.node = self.gc.node
         self.t0 = time.monotonic()
 
     def close(self) -> None:
-        self.node.destroy_node()
-        self.rclpy.try_shutdown()
+        self.gc.close()
+
+    def spin(self, timeout_s: float) -> None:
+        self.gc.executor.spin_once(timeout_sec=timeout_s)
 
     def not_up(self, what: str) -> SystemExit:
         d = self.args.domain_id
@@ -136,9 +137,12 @@ class Client:
         return SystemExit(2)
 
     def call(self, srv_type, name: str, request, timeout_s: float, progress: bool = False):
-        client = self.node.create_client(srv_type, name)
-        if not client.wait_for_service(timeout_sec=self.args.wait):
-            raise self.not_up(f"no service {name} after {self.args.wait:g} s")
+        probe = self.node.create_client(srv_type, name)
+        try:
+            if not probe.wait_for_service(timeout_sec=self.args.wait):
+                raise self.not_up(f"no service {name} after {self.args.wait:g} s")
+        finally:
+            self.node.destroy_client(probe)
         if progress:
             from nctf_msgs.msg import Progress
 
@@ -146,15 +150,13 @@ class Client:
                 print(f"  [{m.experiment} {m.fraction * 100:3.0f}%] {m.message}",
                       file=sys.stderr, flush=True)
 
-            self.node.create_subscription(Progress, TUNER_PROGRESS, show, 10)
-        future = client.call_async(request)
-        self.rclpy.spin_until_future_complete(self.node, future, timeout_sec=timeout_s)
-        if not future.done():
-            client.remove_pending_request(future)
+            self.gc.subscribe(Progress, TUNER_PROGRESS, show, 10)
+        try:
+            return self.gc.call(srv_type, name, request, timeout_s)
+        except TimeoutError:
             print(f"error: no answer from {name} within {timeout_s:g} s (it may still be "
                   "running; raise --timeout)", file=sys.stderr)
-            raise SystemExit(3)
-        return future.result()
+            raise SystemExit(3) from None
 
     def get_params(self, node_name: str, names: list[str]) -> dict:
         from rcl_interfaces.srv import GetParameters
@@ -175,7 +177,7 @@ class Client:
             t, name, lambda m, n=name: got.setdefault(n, m), qos) for name, t in topics.items()]
         deadline = time.monotonic() + timeout_s
         while len(got) < len(topics) and time.monotonic() < deadline:
-            self.rclpy.spin_once(self.node, timeout_sec=0.05)
+            self.spin(0.05)
         for s in subs:
             self.node.destroy_subscription(s)
         return got
@@ -188,7 +190,7 @@ class Client:
             seen = {n.lstrip("/") for n, _ in self.node.get_node_names_and_namespaces()}
             if all(w in seen for w in want) or time.monotonic() > deadline:
                 return seen
-            self.rclpy.spin_once(self.node, timeout_sec=0.1)
+            self.spin(0.1)
 
 
 # -- commands ----------------------------------------------------------------------------

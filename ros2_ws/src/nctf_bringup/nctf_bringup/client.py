@@ -1,4 +1,4 @@
-"""A service client for scripts and tests: its own rclpy context on the graph's domain."""
+"""A service client for scripts, tests and the CLI: its own rclpy context on the graph's domain."""
 
 from __future__ import annotations
 
@@ -22,10 +22,10 @@ runs (controller/start_run, which has its own run id for this) are not in the se
 
 
 class GraphClient:
-    """Calls services of a running graph with deadlines, from the test process."""
+    """Calls services of a running graph with deadlines, from a test, a script or the CLI."""
 
     def __init__(self, domain: int, name: str = "graph_test_client") -> None:
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.domain = domain
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
