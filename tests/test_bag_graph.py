@@ -102,14 +102,16 @@ def test_replay_reproduces_the_recorded_stage_state_stream(recorded, graph_env, 
     assert replayed == original
 
 
-def test_start_waits_for_matches_and_names_a_publisher_it_cannot_match(graph_env, tmp_path):
-    # A best-effort /reference publisher is in the graph but can never match the
-    # recorder's reliable subscription; a reliable /stage/state publisher can. The start
-    # must wait for both, give up on the first after match_timeout_s, and say so.
+def test_start_waits_for_every_publisher_and_names_the_ones_not_sending(graph_env, tmp_path):
+    # Three publishers in the graph: /stage/state sending every 10 ms (it must count as
+    # reaching the recorder), a silent /stage/truth (a per-sample stream with nothing
+    # from it yet) and a best-effort /reference, which can never match the recorder's
+    # reliable subscription. The start must wait, give up after match_timeout_s, and name
+    # the last two with the reason.
     import time
 
     from nctf_bringup.client import GraphClient
-    from nctf_msgs.msg import PositionReference, StageState
+    from nctf_msgs.msg import PositionReference, StageState, StageTruth
     from nctf_msgs.srv import StartRecording, StopRecording
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -120,7 +122,9 @@ def test_start_waits_for_matches_and_names_a_publisher_it_cannot_match(graph_env
                         deadline_s=100) as rec:
             client.node.create_publisher(PositionReference, "reference", QoSProfile(
                 depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+            client.node.create_publisher(StageTruth, "stage/truth", 10)
             state = client.node.create_publisher(StageState, "stage/state", 10)
+            client.node.create_timer(0.01, lambda: state.publish(StageState()))
             end = time.monotonic() + 30
             while state.get_subscription_count() < 1 and time.monotonic() < end:
                 client.executor.spin_once(timeout_sec=0.05)
@@ -128,8 +132,9 @@ def test_start_waits_for_matches_and_names_a_publisher_it_cannot_match(graph_env
             res = client.call(StartRecording, "recorder/start",
                               StartRecording.Request(bag_path=str(tmp_path / "bag")), 60)
             assert res.success, res.message
-            late = res.message.split("not yet matched with every publisher: ")[-1]
-            assert "not yet matched" in res.message and late == "/reference", res.message
+            late = res.message.split("not yet receiving from every publisher: ")[-1]
+            assert late == "/stage/truth (no message yet), /reference (matched 0 of 1)", \
+                res.message
             assert "waited 2." in res.message, res.message
             assert client.call(StopRecording, "recorder/stop", StopRecording.Request(),
                                60).success

@@ -39,8 +39,8 @@ _PARAMS: dict[str, tuple[Any, str]] = {
     "chunk_size": (1 << 20, "uncompressed bytes per MCAP chunk"),
     "stop_timeout_s": (5.0, "longest wait for in-flight messages on stop (s, wall)"),
     "stop_quiet_s": (0.1, "stop closes once no message came for this long (s, wall)"),
-    "match_timeout_s": (10.0, "longest wait on start for the subscriptions to match every "
-                              "publisher the graph knows of (s, wall)"),
+    "match_timeout_s": (10.0, "longest wait on start until every publisher the graph "
+                              "lists sends to the recorder (s, wall)"),
 }
 
 
@@ -128,7 +128,7 @@ class RecorderNode(Node):
                 self._specs[t] = TopicSpec(found[0])
                 self._subscribe(t)
         t0 = time.monotonic()
-        late = self._wait_matched(names, float(self.get_parameter("match_timeout_s").value))
+        late = self._wait_receiving(names, float(self.get_parameter("match_timeout_s").value))
         waited_s = time.monotonic() - t0
         if not bag_path:
             stamp = time.strftime("%Y%m%d_%H%M%S")
@@ -143,28 +143,48 @@ class RecorderNode(Node):
             return False, f"cannot open {bag_path}: {exc}", bag_path
         text = f"recording {len(names)} topics to {bag_path}"
         if waited_s > 0.05:
-            text += f" (waited {waited_s:.2f} s for the subscriptions to match)"
+            text += f" (waited {waited_s:.2f} s for every publisher to reach it)"
         if late:
-            text += f"; not yet matched with every publisher: {', '.join(late)}"
+            text += f"; not yet receiving from every publisher: {', '.join(late)}"
             self.get_logger().warning(text)
         return True, text, bag_path
 
-    def _unmatched(self, topics: list[str]) -> list[str]:
-        """Topics whose subscription has matched fewer publishers than the graph lists."""
-        return [t for t in topics
-                if self._subs[t].get_publisher_count() < self.count_publishers(t)]
-
-    def _wait_matched(self, topics: list[str], timeout_s: float) -> list[str]:
-        """Wait until every publisher the graph knows of is matched (DDS matches endpoints
-        on its own threads, so polling here needs no executor); returns those still late.
-
-        Without this a start right after discovery can miss the first seconds of a
-        5 kHz stream: the graph lists the simulator before its writer is matched.
-        """
-        end = time.monotonic() + timeout_s
-        while (late := self._unmatched(topics)) and time.monotonic() < end:
-            time.sleep(0.01)
+    def _not_receiving(self, topics: list[str], flowing: set[str]) -> list[str]:
+        """Topics not yet received from every publisher the graph lists for them: a
+        subscription that has matched fewer, or a per-sample stream (spec.stream) from
+        which no message has come yet."""
+        late = []
+        for t in topics:
+            listed, matched = self.count_publishers(t), self._subs[t].get_publisher_count()
+            if matched < listed:
+                late.append(f"{t} (matched {matched} of {listed})")
+            elif listed and self._specs[t].stream and t not in flowing:
+                late.append(f"{t} (no message yet)")
         return late
+
+    def _wait_receiving(self, topics: list[str], timeout_s: float) -> list[str]:
+        """Wait until every publisher the graph lists is sending to this recorder;
+        returns what is still late.
+
+        The subscription matching a writer is only half of it: the writer must match the
+        subscription too before it sends, and under load that half came seconds later
+        (a bag lacked the first 5865 of 7500 /stage/state samples of a run). So a
+        per-sample stream counts only once a message of it has arrived: one is taken
+        here (and dropped: it was published before the start), which needs no executor.
+        """
+        flowing: set[str] = set()
+        end = time.monotonic() + timeout_s
+        while True:
+            for t in topics:
+                if self._specs[t].stream and t not in flowing:
+                    sub = self._subs[t]
+                    with sub.handle:
+                        if sub.handle.take_message(sub.msg_type, True) is not None:
+                            flowing.add(t)
+            late = self._not_receiving(topics, flowing)
+            if not late or time.monotonic() > end:
+                return late
+            time.sleep(0.01)
 
     def _on_start(self, request: StartRecording.Request, response: StartRecording.Response
                   ) -> StartRecording.Response:

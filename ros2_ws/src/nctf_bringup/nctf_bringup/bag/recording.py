@@ -31,24 +31,26 @@ _MARKER_TYPE = "nctf_msgs/msg/ExperimentMarker"
 
 @dataclass(frozen=True)
 class TopicSpec:
-    """A topic the project records: type, QoS and whether its header is sim time."""
+    """A topic the project records: type, QoS, whether its header is sim time, and
+    whether its publishers send without pause (one message per stage sample)."""
 
     type: str
     durability: str = "volatile"
     depth: int = 1000
     sim_stamped: bool = True
+    stream: bool = False
 
 
 # The graph's topics (all reliable). /tuner/progress is stamped with wall time, so its
 # log time is the bag's latest sim time instead.
 DEFAULT_TOPICS: dict[str, TopicSpec] = {
-    "/stage/state": TopicSpec("nctf_msgs/msg/StageState"),
-    "/stage/truth": TopicSpec("nctf_msgs/msg/StageTruth"),
-    "/stage/current_command": TopicSpec("nctf_msgs/msg/CurrentCommand"),
-    "/controller/state": TopicSpec("nctf_msgs/msg/ControllerState"),
+    "/stage/state": TopicSpec("nctf_msgs/msg/StageState", stream=True),
+    "/stage/truth": TopicSpec("nctf_msgs/msg/StageTruth", stream=True),
+    "/stage/current_command": TopicSpec("nctf_msgs/msg/CurrentCommand", stream=True),
+    "/controller/state": TopicSpec("nctf_msgs/msg/ControllerState", stream=True),
     "/reference": TopicSpec("nctf_msgs/msg/PositionReference", depth=100),
     "/stage/timing": TopicSpec("nctf_msgs/msg/TimingStats", depth=100),
-    "/clock": TopicSpec("rosgraph_msgs/msg/Clock"),
+    "/clock": TopicSpec("rosgraph_msgs/msg/Clock", stream=True),
     "/tuner/progress": TopicSpec("nctf_msgs/msg/Progress", depth=100, sim_stamped=False),
     MARKER_TOPIC: TopicSpec(_MARKER_TYPE, durability="transient_local",
                             depth=100),
