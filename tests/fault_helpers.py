@@ -84,6 +84,15 @@ def open_loop_in_background(domain: int, record_s: float, started_within_s: floa
     return th, out
 
 
+def spin_until(client, cond, timeout_s: float, what: str) -> None:
+    """Spin `client` (a GraphClient) until cond() holds; TimeoutError naming `what`."""
+    end = time.monotonic() + timeout_s
+    while not cond():
+        if time.monotonic() > end:
+            raise TimeoutError(f"{what} not seen within {timeout_s} s")
+        client.executor.spin_once(timeout_sec=0.01)
+
+
 def wait_controller_mode(client, mode: str, timeout_s: float = 90.0) -> None:
     """Return once controller/state reports `mode` (a tuner run is going, not just asked
     for). Best effort and shallow, so this watcher never holds the controller back."""
@@ -95,12 +104,7 @@ def wait_controller_mode(client, mode: str, timeout_s: float = 90.0) -> None:
         ControllerState, "controller/state",
         lambda m: seen.set() if m.mode == mode else None, qos)
     try:
-        end = time.monotonic() + timeout_s
-        while not seen.is_set():
-            if time.monotonic() > end:
-                raise TimeoutError(f"controller/state never reported mode {mode!r} "
-                                   f"within {timeout_s} s")
-            client.executor.spin_once(timeout_sec=0.05)
+        spin_until(client, seen.is_set, timeout_s, f"controller/state with mode {mode!r}")
     finally:
         client.node.destroy_subscription(sub)
 
@@ -148,11 +152,7 @@ class StateWatch:
             self.client.executor.spin_once(timeout_sec=0.01)
 
     def spin_until(self, cond, timeout_s: float, what: str) -> None:
-        end = time.monotonic() + timeout_s
-        while not cond():
-            if time.monotonic() > end:
-                raise TimeoutError(f"{what} not seen within {timeout_s} s")
-            self.client.executor.spin_once(timeout_sec=0.01)
+        spin_until(self.client, cond, timeout_s, what)
 
     def close(self) -> None:
         for s in self._subs:

@@ -53,7 +53,7 @@ class GraphClient:
         retry = name.lstrip("/") in IDEMPOTENT
         first = self.node.create_client(srv_type, name)
         spare: GraphClient | None = None
-        requests, done_at = 0, None
+        done_at = None
         try:
             if not first.wait_for_service(timeout_sec=30.0):
                 raise TimeoutError(f"service {name} not available")
