@@ -16,6 +16,8 @@ import pytest
 import rclpy
 from graph_helpers import domain_id
 from nctf_bringup.client import GraphClient
+from nctf_controller.ros_stage import RosStage, StageError
+from nctf_controller.services import is_idempotent
 from nctf_msgs.srv import RunStep, SetControllerMode
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.context import Context
@@ -95,3 +97,38 @@ def test_experiment_service_is_never_sent_twice(lossy_server):
         assert seen["run_step"] == 1
     finally:
         client.close()
+
+
+def test_the_tuners_stage_asks_the_same_services_again_from_its_own_node(lossy_server):
+    """RosStage (the tuner's calls) retries by the same list: set_mode is asked again and
+    answered by the second request; an experiment times out after one request."""
+    domain, seen = lossy_server
+    client = GraphClient(domain, "tuner_like")
+    spin = threading.Thread(target=lambda: client.executor.spin(), daemon=True)
+    spin.start()
+    try:
+        stage = RosStage(client.node, service_timeout_s=1.0)
+        set_mode = client.node.create_client(SetControllerMode, "controller/set_mode")
+        res = stage._call(set_mode, SetControllerMode.Request(mode="idle"))
+        assert res.message == "answer to request 2"
+        run_step = client.node.create_client(RunStep, "tuner/run_step")
+        with pytest.raises(StageError, match="did not answer within 1.0 s"):
+            stage._call(run_step, RunStep.Request())
+        assert seen["run_step"] == 1
+        with pytest.raises(StageError, match=r"service /stage/reset is not available "
+                           r"within 1.0 s: simulator not up"):
+            stage.move_to_rest(1e-3)
+    finally:
+        client.executor.shutdown()
+        spin.join(timeout=10)
+        client.close()
+
+
+@pytest.mark.parametrize(("name", "retried"), [
+    ("controller/set_mode", True), ("/controller/get_run", True),
+    ("/stage_a/stage/reset", True), ("controller/start_run", True),
+    ("tuner/run_step", False), ("recorder/start", False), ("stage/reset_all", False),
+    ("mystage/reset", False),
+])
+def test_idempotent_names_match_under_a_namespace_and_only_whole_names(name, retried):
+    assert is_idempotent(name) is retried

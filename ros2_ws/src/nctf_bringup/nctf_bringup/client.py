@@ -7,18 +7,9 @@ import time
 from collections.abc import Callable
 
 import rclpy
+from nctf_controller.services import is_idempotent
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
-
-IDEMPOTENT = frozenset({
-    "controller/set_mode", "controller/load_nct", "controller/get_run",
-    "stage/reset", "stage/release", "stage/set_friction",
-})
-"""Services whose request may be sent twice with the same effect as once: `call` asks
-them again when no answer comes within `retry_s`. A DDS service response is sometimes
-lost on this 2-core machine (the server logged the request, the client never saw the
-reply), and a user's or a test's call should not hang on that. Experiments (tuner/*) and
-runs (controller/start_run, which has its own run id for this) are not in the set."""
 
 
 class GraphClient:
@@ -33,7 +24,7 @@ class GraphClient:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.retries = 0
-        """Requests sent again because an answer did not come (see IDEMPOTENT)."""
+        """Requests sent again because an answer did not come (see `is_idempotent`)."""
 
     def call(self, srv_type, name: str, request, timeout_s: float = 300.0,
              poll: Callable[[], bool] | None = None, grace_s: float = 10.0,
@@ -43,14 +34,14 @@ class GraphClient:
 
         The poll is for long calls: under heavy load a DDS service response can be lost,
         and a caller that can see the result by other means (a file) should not hang.
-        A service in IDEMPOTENT is asked again every `retry_s` without an answer, each
-        time from a new participant (its own context), while the first request stays
-        pending: in the lost replies seen so far the server had handled every request,
-        and 30 new clients of one participant got no reply either, so what failed was
-        that participant's path from the server (not traced inside Fast DDS).
+        An idempotent service (nctf_controller.services) is asked again every `retry_s`
+        without an answer, each time from a new participant (its own context), while the
+        first request stays pending: in the lost replies seen so far the server had handled
+        every request, and 30 new clients of one participant got no reply either, so what
+        failed was that participant's path from the server (not traced inside Fast DDS).
         """
         deadline = time.monotonic() + timeout_s
-        retry = name.lstrip("/") in IDEMPOTENT
+        retry = is_idempotent(name)
         first = self.node.create_client(srv_type, name)
         spare: GraphClient | None = None
         done_at = None

@@ -23,6 +23,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from .runs import change_points
+from .services import is_idempotent
 from .stage import ControlSetup, RunRecord
 
 SAMPLE_PERIOD_S = 2e-4
@@ -81,15 +82,13 @@ class RosStage:
 
     def _call(self, client, request, timeout_s: float | None = None):
         timeout_s = self.timeout_s if timeout_s is None else timeout_s
-        who = ("simulator" if client.srv_name.startswith("/stage") else
-               "controller" if client.srv_name.startswith("/controller") else "node")
+        name = client.service_name  # resolved: "/stage/reset", or under a namespace
+        who = {"stage": "simulator", "controller": "controller",
+               "recorder": "recorder"}.get(name.split("/")[-2], "node")
         if not client.wait_for_service(timeout_sec=timeout_s):
-            raise StageError(f"service {client.srv_name} is not available within "
+            raise StageError(f"service {name} is not available within "
                              f"{timeout_s} s: {who} not up (stopped or restarting?)")
-        # Idempotent calls are sent again if the answer does not come: on a saturated
-        # machine a DDS service response can be lost.
-        attempts = 3 if client in (self._start, self._get, self._release, self._reset,
-                                   self._friction) else 1
+        attempts = 3 if is_idempotent(name) else 1
         for attempt in range(attempts):
             done = threading.Event()
             future = client.call_async(request)
@@ -98,14 +97,14 @@ class RosStage:
                 break
             client.remove_pending_request(future)
             if attempt + 1 < attempts:
-                self.node.get_logger().warn(f"{client.srv_name}: no answer in {timeout_s} s, "
+                self.node.get_logger().warn(f"{name}: no answer in {timeout_s} s, "
                                             "asking again")
                 continue
-            raise StageError(f"service {client.srv_name} did not answer within {timeout_s} s:"
+            raise StageError(f"service {name} did not answer within {timeout_s} s:"
                              f" {who} not answering (stopped or restarted?)")
         res = future.result()
         if hasattr(res, "success") and not res.success and client is not self._get:
-            raise StageError(f"{client.srv_name}: {res.message}")
+            raise StageError(f"{name}: {res.message}")
         return res
 
     # -- Stage interface ------------------------------------------------------------

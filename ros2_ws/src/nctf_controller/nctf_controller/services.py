@@ -1,0 +1,23 @@
+"""Which of the graph's services may be asked twice: the one list the tuner's RosStage and
+the scripts' GraphClient both retry from.
+
+A DDS service response is sometimes lost on a saturated 2-core machine (the server logged
+the request, the client never saw the reply); a call to one of these is sent again rather
+than left to hang, because a second request has the same effect as the first.
+Experiments (tuner/*) and the recorder's start/stop are not in the list: doing them twice
+is not doing them once.
+"""
+
+from __future__ import annotations
+
+IDEMPOTENT_SERVICES = frozenset({
+    "controller/set_mode", "controller/load_nct", "controller/get_run",
+    "controller/start_run",  # a repeated run id is answered "already armed"
+    "stage/reset", "stage/release", "stage/set_friction",
+})
+
+
+def is_idempotent(service_name: str) -> bool:
+    """True for a service in IDEMPOTENT_SERVICES, under any namespace ("/ns/stage/reset")."""
+    name = service_name.strip("/")
+    return any(name == s or name.endswith("/" + s) for s in IDEMPOTENT_SERVICES)
