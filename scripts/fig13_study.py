@@ -9,7 +9,11 @@ the paper's procedure (open loop -> NCT, KPu search -> compensators at 60% margi
 the 20 mm step with and without antiwindup) on the in-process plant, through
 `nctf_controller.procedure.run_procedure`, with one thing changed.
 
-    python scripts/fig13_study.py [--jobs 2]
+`--trace` prints instead the default case's step without antiwindup every 20 ms, with the
+integral of up rebuilt from the record (I = integral of (de/dt - NCT rate), velocity by
+backward difference as the controller computes it): why the overshoot is an oscillation.
+
+    python scripts/fig13_study.py [--jobs 2] [--trace]
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 for pkg in ("ballscrew_sim", "nctf_controller"):
@@ -35,7 +41,7 @@ BASE = replace(ProcedureConfig(), stability_check=False, resolution=False, step_
 
 CASES: list[tuple[str, dict, dict]] = [
     *[(f"C at omega_n T {wt}", {"compensators_omega_n_T": (0.02, 0.1, wt)}, {})
-      for wt in (0.25, 0.27, 0.28, 0.3, 0.33)],
+      for wt in (0.1, 0.2, 0.25, 0.27, 0.28, 0.3, 0.33)],
     *[(f"open loop {i:.0f} A for {t * 1e3:.0f} ms",
        {"open_loop_current_a": i, "open_loop_duration_s": t}, {})
       for i, t in ((2.0, 0.12), (4.0, 0.2), (6.0, 0.1))],
@@ -55,6 +61,22 @@ def run_case(case: tuple[str, dict, dict]) -> tuple[str, float, float | None, fl
             res.open_loop.nct.rate_knots[-1])
 
 
+def trace() -> None:
+    """The default case's 20 mm step without antiwindup, every 20 ms."""
+    res = run_procedure(InProcessStage(BallscrewPlant(params=StageParams(), seed=1)), BASE)
+    rec, ki = res.fig13["without"].record, res.compensators[-1].ki
+    e, T = rec.error_m, float(rec.t_s[1] - rec.t_s[0])
+    e_rate = np.diff(e, prepend=e[0]) / T
+    integral = np.cumsum(e_rate - res.open_loop.nct.rate_array(e)) * T
+    print(f"{'t [ms]':>6s} {'e [mm]':>8s} {'v [mm/s]':>9s} {'NCT [mm/s]':>10s} "
+          f"{'I [mm]':>7s} {'KI*I [A]':>9s} {'u [A]':>6s}")
+    for k in range(0, min(e.size, 5000), 100):
+        print(f"{rec.t_s[k] * 1e3:6.0f} {e[k] * 1e3:8.3f} {-e_rate[k] * 1e3:9.1f} "
+              f"{-res.open_loop.nct.rate(e[k]) * 1e3:10.1f} {integral[k] * 1e3:7.3f} "
+              f"{ki * integral[k]:9.1f} {rec.command_a[k]:6.2f}")
+    print(f"KI = {ki / 1e3:.1f} A/mm, KP/KI = {res.compensators[-1].kp / ki * 1e3:.1f} ms")
+
+
 def _ms(t: float | None) -> str:
     return "never" if t is None else f"{t * 1e3:.0f}"
 
@@ -63,7 +85,12 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--jobs", type=int, default=2, help="worker processes")
+    ap.add_argument("--trace", action="store_true",
+                    help="print the default case's step without antiwindup instead")
     args = ap.parse_args()
+    if args.trace:
+        trace()
+        return 0
     t0 = time.perf_counter()
     print(f"{'case':28s} {'NCT max':>9s} {'overshoot':>10s} {'reach':>7s} "
           f"{'overshoot':>10s} {'reach':>7s} {'reach':>7s}")

@@ -69,9 +69,10 @@ def test_fig16_5nm_staircase_resolved_cold_and_warm_with_the_same_controller(res
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "not reproduced: without antiwindup the 1.7 mm overshoot must come back before the "
-    "error first enters +/-10 nm (about 0.96 s against 0.48 s); the paper reports no "
-    "change; scripts/fig13_study.py shows the time ratio growing with the overshoot"))
+    "not reproduced: without antiwindup braking winds the integrator the other way (KI*I "
+    "about -390 A at the first stop) and the error swings by mm for 0.7 s before it first "
+    "enters +/-10 nm (about 0.95 s against 0.5 s); the paper reports no change; "
+    "scripts/fig13_study.py (--trace) shows why and the ratio growing with the overshoot"))
 def test_fig13_time_to_reach_10nm_is_about_unchanged_by_the_antiwindup(res):
     ta = res.fig13["without"].metrics.reach_time_s
     tb = res.fig13["with"].metrics.reach_time_s
