@@ -46,12 +46,13 @@ def restart(g, key: str) -> None:
                                   log, popen))
 
 
-def open_loop_in_background(domain: int, record_s: float, started_within_s: float = 90.0
-                            ) -> tuple[threading.Thread, dict]:
+def open_loop_in_background(domain: int, record_s: float, started_within_s: float = 90.0,
+                            call_timeout_s: float = 120.0) -> tuple[threading.Thread, dict]:
     """tuner/run_open_loop (1 A for 50 ms, then `record_s` of stage time), called from a
     client of its own in a thread, so the test can act while it runs; the response lands
-    in out["res"]. Returns once the tuner has said "started" on tuner/progress: a fixed
-    sleep is not enough, a new client's discovery alone can take seconds."""
+    in out["res"] (or the TimeoutError after `call_timeout_s` in out["timeout"]). Returns
+    once the tuner has said "started" on tuner/progress: a fixed sleep is not enough, a
+    new client's discovery alone can take seconds."""
     from nctf_bringup.client import GraphClient
     from nctf_msgs.msg import Progress
     from nctf_msgs.srv import RunOpenLoop
@@ -71,7 +72,9 @@ def open_loop_in_background(domain: int, record_s: float, started_within_s: floa
             while sub.get_publisher_count() < 1 and time.monotonic() < end:
                 time.sleep(0.05)
             out["res"] = c.call(RunOpenLoop, "tuner/run_open_loop", RunOpenLoop.Request(
-                current_a=1.0, duration_s=0.05, record_s=record_s), 120)
+                current_a=1.0, duration_s=0.05, record_s=record_s), call_timeout_s)
+        except TimeoutError as exc:
+            out["timeout"] = str(exc)
         finally:
             c.close()
 

@@ -33,8 +33,10 @@ from nctf_msgs.msg import TimingStats
 from nctf_msgs.srv import (
     ResetStage,
     RunOpenLoop,
+    RunUntil,
     SetControllerMode,
 )
+from std_srvs.srv import Trigger
 
 pytestmark = pytest.mark.slow
 WATCHDOG = 50
@@ -124,6 +126,10 @@ def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_re
 
             watch.spin_until(resumed, 120, "commands from the new controller")
             assert all(g.alive().values())
+            # holding a realtime stage to an index is refused: the wall clock runs it
+            r = client.call(RunUntil, "stage/run_until", RunUntil.Request(
+                until_index=watch.states[-1][0] + 1000))
+            assert not r.success and "realtime" in r.message, r.message
         finally:
             watch.close()
             client.close()
@@ -194,6 +200,60 @@ def test_simulator_restart_fails_the_running_experiment_clearly_and_the_next_one
             assert "simulator restarted" in g.run_dir.joinpath("controller.log").read_text() \
                 or "simulator not answering" in out["res"].message
         finally:
+            client.close()
+
+
+def test_tuner_killed_mid_run_leaves_the_lockstep_stage_held_after_the_run_until_released():
+    """The tuner holds a lockstep stage between its runs and lets it go when the
+    experiment ends; killed mid-run it cannot: the run finishes, then the stage holds
+    (sim time stops) until stage/release, or until a new tuner's experiment ends."""
+    with Graph("auto", nodes=("sim", "controller", "tuner"), time_mode="lockstep") as g:
+        client = GraphClient(g.domain)
+        watch = StateWatch(g.domain)
+        th = None
+        try:
+            th, out = open_loop_in_background(g.domain, record_s=3.0, call_timeout_s=20.0)
+            wait_controller_mode(client, "open_loop")  # the run is going
+            kill(g, "tuner")
+            # the run's first sample: the one after the tuner's reset (the simulator logs it)
+            k_start = int(re.findall(r"sample (\d+) \(held\)",
+                                     proc(g, "sim").log.read_text())[-1])
+
+            def still_for(seconds: float) -> bool:
+                last = watch.states[-1][0] if watch.states else -1
+                watch.spin(seconds)
+                return watch.states[-1][0] == last
+
+            end = time.monotonic() + 120
+            while not still_for(2.0):
+                assert time.monotonic() < end, "the stage never held after the run"
+            k_held = watch.states[-1][0]
+            assert all(g.alive().values()), g.alive()  # sim and controller
+            assert k_held == k_start + 15000, (k_start, k_held)
+            res = client.call(Trigger, "stage/release", Trigger.Request(), 30)
+            assert res.success and "released" in res.message, res.message
+            watch.spin_until(lambda: watch.states[-1][0] > k_held + 1000, 60,
+                             "samples after stage/release")
+            restart(g, "tuner")
+            # a new participant: this one still knows the killed tuner's service (no
+            # goodbye after SIGKILL), and a request sent on that alone is lost
+            fresh = GraphClient(g.domain, "after_tuner_restart")
+            try:
+                wait_service(fresh, RunOpenLoop, "tuner/run_open_loop")
+                res = fresh.call(RunOpenLoop, "tuner/run_open_loop", RunOpenLoop.Request(
+                    current_a=1.0, duration_s=0.05, record_s=0.3), 120)
+            finally:
+                fresh.close()
+            assert res.success, res.message
+            k_done = watch.states[-1][0]
+            watch.spin_until(lambda: watch.states[-1][0] > k_done + 1000, 60,
+                             "samples after the new tuner's experiment (released)")
+            print(f"run from sample {k_start}, tuner killed; stage held at {k_held} (the "
+                  "run's 15000 samples) until released")
+        finally:
+            if th is not None:
+                th.join(timeout=60)
+            watch.close()
             client.close()
 
 

@@ -34,6 +34,7 @@ from nctf_msgs.srv import (
     RunOpenLoop,
     RunResolutionTest,
     RunStep,
+    RunUntil,
     RunWarmUp,
     SetControllerMode,
     SetFrictionCondition,
@@ -130,10 +131,38 @@ def test_a_second_experiment_while_one_runs_is_refused_naming_the_first(graph):
     assert_idle_and_safe(g, client)
 
 
+def test_run_until_steps_a_held_stage_to_the_index_holds_there_and_a_repeat_does_nothing(
+        graph):
+    g, client = graph
+    watch = StateWatch(g.domain)
+    try:
+        watch.spin_until(lambda: len(watch.states) > 10, 20, "stage samples")  # matched
+        res = client.call(ResetStage, "stage/reset", ResetStage.Request(
+            position_m=5e-3, hold=True), 30)
+        assert res.success and res.held, res.message
+        k0, until = res.sample_index, res.sample_index + 2000
+        watch.spin(0.5)
+        assert max(s[0] for s in watch.states) < k0, "a held stage published"
+        r = client.call(RunUntil, "stage/run_until", RunUntil.Request(until_index=until), 30)
+        assert r.success and r.sample_index == k0, r.message
+        watch.spin_until(lambda: watch.states[-1][0] >= until, 30, f"sample {until}")
+        watch.spin(1.0)
+        assert max(s[0] for s in watch.states) == until, "the stage did not hold there"
+        assert {s[0] for s in watch.states if s[0] >= k0} == set(range(k0, until + 1))
+        again = client.call(RunUntil, "stage/run_until", RunUntil.Request(until_index=until))
+        assert again.success and again.sample_index == until, again.message
+        watch.spin(0.5)
+        assert max(s[0] for s in watch.states) == until, "a repeat stepped the stage on"
+    finally:
+        client.call(Trigger, "stage/release", Trigger.Request(), 30)
+        watch.close()
+    assert_idle_and_safe(g, client)
+
+
 # -- fuzzing ---------------------------------------------------------------------------
 FLOATS = [math.nan, math.inf, -math.inf, 1e300, -1e300, -1.0, 1e9, -1e-9, 5e-324]
 SERVICES = [
-    (ResetStage, "stage/reset"), (Trigger, "stage/release"),
+    (ResetStage, "stage/reset"), (Trigger, "stage/release"), (RunUntil, "stage/run_until"),
     (SetFrictionCondition, "stage/set_friction"), (SetControllerMode, "controller/set_mode"),
     (LoadNct, "controller/load_nct"), (StartRun, "controller/start_run"),
     (GetRun, "controller/get_run"), (StartRecording, "recorder/start"),

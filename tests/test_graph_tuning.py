@@ -2,22 +2,26 @@
 
 The graph (simulator, controller, tuner) runs as separate processes in lockstep on a
 private domain; the same procedure runs in-process on the same plant and seed. Lockstep
-is deterministic, so the results must be identical, not just close. Warm-up heating is
-off in both, because between runs the graph keeps stepping the (resting) stage while the
-in-process stage does not.
+is deterministic, so the results must be identical, not just close, warm-up heating
+included: within an experiment the simulator steps exactly the runs' samples and holds
+the stage in between (stage/run_until), as the in-process stage does not step between
+runs; before that, the graph's extra stepping between runs heated the stage a little
+more and changed later runs (the Fig. 13 time without antiwindup: 956 or 843 ms).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import asdict
 
 import numpy as np
 import pytest
+import yaml
 from ballscrew_sim.plant import BallscrewPlant
 from graph_helpers import Graph
 from nctf_bringup.client import GraphClient
 from nctf_controller import experiments as ex
-from nctf_controller.procedure import ProcedureConfig, run_procedure
+from nctf_controller.procedure import ProcedureConfig, paper_table, run_procedure, summarise
 from nctf_controller.stage import InProcessStage
 from nctf_msgs.srv import (
     FindUltimateGain,
@@ -34,8 +38,8 @@ SEED = 3
 
 @pytest.fixture(scope="module")
 def graph():
-    with Graph("auto", nodes=("sim", "controller", "tuner"), time_mode="lockstep", seed=SEED,
-               sim_params={"warm_up_energy_j": 0.0}) as g:
+    with Graph("auto", nodes=("sim", "controller", "tuner"), time_mode="lockstep",
+               seed=SEED) as g:
         client = GraphClient(g.domain)
         try:
             yield g, client
@@ -47,20 +51,28 @@ def graph():
 def tuned(graph):
     _, client = graph
     res = client.call(RunFullTuning, "tuner/run_full_tuning", RunFullTuning.Request(
-        check_stability_limit=False, run_steps=False, run_resolution_test=False))
+        check_stability_limit=False, run_steps=True, run_resolution_test=False,
+        step_heights_m=list(STEPS_M)))
     assert res.success, res.message
     return res
 
 
+STEPS_M = (20e-3, 10e-6)
+"""Fig. 15 steps of the tuning; before them Fig. 13's two 20 mm steps heat the stage
+through many friction steps, and the one without antiwindup is chaotic (a current-
+saturated swing whose first entry into +/-10 nm moves by 100 ms with the friction)."""
+
+
 @pytest.fixture(scope="module")
 def offline():
-    stage = InProcessStage(BallscrewPlant(seed=SEED, warm_up_energy_j=0.0))
-    cfg = ProcedureConfig(stability_check=False, steps=False, resolution=False)
+    stage = InProcessStage(BallscrewPlant(seed=SEED))
+    cfg = ProcedureConfig(stability_check=False, steps=True, resolution=False,
+                          step_heights_m=STEPS_M)
     return stage, run_procedure(stage, cfg)
 
 
 def test_full_tuning_through_graph_equals_in_process_core(tuned, offline):
-    _, res = offline
+    stage, res = offline
     assert tuned.alpha_per_s == res.open_loop.alpha
     assert tuned.k_m_per_a_s == res.open_loop.K
     assert tuned.kpu_a_s_per_mm == res.ultimate.kpu / 1e3
@@ -68,10 +80,19 @@ def test_full_tuning_through_graph_equals_in_process_core(tuned, offline):
     assert tuned.ki_a_per_m == res.compensators[-1].ki
     assert tuned.chosen_compensator == "C"
     assert math.isclose(tuned.kpu_a_s_per_mm, 2.4, rel_tol=0.25)
+    assert list(tuned.step_final_error_m) == [r.metrics.final_error_m
+                                             for r in res.fig15.values()]
+    assert list(tuned.step_settling_time_s) == [r.metrics.settling_time_s
+                                               for r in res.fig15.values()]
+    table = yaml.safe_load(tuned.report_yaml)["paper_table"]
+    assert table == [asdict(r) for r in paper_table(summarise(res))]
+    assert stage.plant.warmth > 0.1  # the warm-up heating was on, and it changed friction
 
 
 def test_lockstep_step_through_graph_matches_in_process_sample_for_sample(graph, tuned,
                                                                           offline):
+    """A step of its own (a service call after the tuning; the graph held position in
+    between, the in-process stage did not step): the same samples as in-process."""
     _, client = graph
     stage, res = offline
     height = 10e-6

@@ -33,7 +33,7 @@ import time
 import rclpy
 from builtin_interfaces.msg import Time
 from nctf_msgs.msg import CurrentCommand, StageState, StageTruth, TimingStats
-from nctf_msgs.srv import ResetStage, SetFrictionCondition
+from nctf_msgs.srv import ResetStage, RunUntil, SetFrictionCondition
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
@@ -161,11 +161,13 @@ class SimNode(Node):
                                  LATEST_QOS, raw=True)
         self.create_service(ResetStage, "stage/reset", self._on_reset)
         self.create_service(Trigger, "stage/release", self._on_release)
+        self.create_service(RunUntil, "stage/run_until", self._on_run_until)
         self.create_service(SetFrictionCondition, "stage/set_friction", self._on_friction)
 
         self._lock = threading.Lock()
         self.k = 0  # global sample index: never goes backwards
         self._held = False
+        self._hold_at: int | None = None  # lockstep: hold once this sample is published
         self._condition = self.cfg["friction_condition"]
         self.plant = self._build_plant(self._condition)
         self.plant.reset(self.cfg["initial_position_m"])
@@ -317,6 +319,8 @@ class SimNode(Node):
             self.plant.step(current)
             self.k += 1
             self._publish_sample()
+            if self._hold_at is not None and self.k >= self._hold_at:
+                self._held, self._hold_at = True, None
 
     def _lockstep_watch(self) -> None:
         """Lockstep holds while nobody answers (the stage does not move: sim time stops);
@@ -382,6 +386,7 @@ class SimNode(Node):
                 res.success, res.message = False, f"reset refused: {exc or repr(exc)}"
                 return res
             self.k += 1  # the first sample after the reset gets a fresh index
+            self._hold_at = None
             res.sample_index = self.k
             res.laser_position_m = self.plant.sample().laser_m
             self._held = bool(req.hold) and self.lockstep
@@ -395,12 +400,32 @@ class SimNode(Node):
 
     def _on_release(self, _req, res: Trigger.Response):
         with self._lock:
+            self._hold_at = None
             if not self._held:
                 res.success, res.message = True, "not held"
                 return res
             self._held = False
             self._publish_sample()
         res.success, res.message = True, f"released at sample {self.k}"
+        return res
+
+    def _on_run_until(self, req: RunUntil.Request, res: RunUntil.Response):
+        with self._lock:
+            res.sample_index = self.k
+            if not self.lockstep:
+                res.success, res.message = False, (
+                    "stage/run_until refused: time_mode is realtime (the wall clock runs "
+                    "the stage); it needs lockstep")
+                return res
+            until = int(req.until_index)
+            if until <= self.k:  # got there already: a repeat, or nothing to run
+                res.success, res.message = True, f"at sample {self.k}, not before {until}"
+                return res
+            self._hold_at = until
+            if self._held:
+                self._held = False
+                self._publish_sample()
+        res.success, res.message = True, f"running from sample {res.sample_index} to {until}"
         return res
 
     def _on_friction(self, req: SetFrictionCondition.Request, res):

@@ -1,8 +1,10 @@
 """The Stage interface over the ROS graph: what the tuner drives experiments through.
 
 Only topics and services a real stage would offer are used: stage/reset (with hold, so a
-run can be armed before sample 0 is published), stage/release, stage/set_friction, and
-the controller's trace services controller/start_run and controller/get_run. Calls are
+run can be armed before sample 0 is published), stage/run_until (a held lockstep stage
+runs exactly the run's samples and holds again: nothing happens between runs, as in
+process), stage/release (at the end of an experiment), stage/set_friction, and the
+controller's trace services controller/start_run and controller/get_run. Calls are
 made from the tuner's worker thread while the executor serves the responses on others.
 """
 
@@ -17,7 +19,7 @@ from typing import Any
 import numpy as np
 import yaml
 from nctf_msgs.msg import ExperimentMarker
-from nctf_msgs.srv import GetRun, ResetStage, SetFrictionCondition, StartRun
+from nctf_msgs.srv import GetRun, ResetStage, RunUntil, SetFrictionCondition, StartRun
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
@@ -67,6 +69,7 @@ class RosStage:
         cg = callback_group
         self._reset = node.create_client(ResetStage, "stage/reset", callback_group=cg)
         self._release = node.create_client(Trigger, "stage/release", callback_group=cg)
+        self._run_until = node.create_client(RunUntil, "stage/run_until", callback_group=cg)
         self._friction = node.create_client(SetFrictionCondition, "stage/set_friction",
                                             callback_group=cg)
         self._start = node.create_client(StartRun, "controller/start_run", callback_group=cg)
@@ -140,9 +143,9 @@ class RosStage:
             start_index=self._next_index if self._held else -1,
         )
         self._call(self._start, req)
-        if self._held:
-            self._call(self._release, Trigger.Request())
-            self._held = False
+        hold_at = self._next_index + ref.size if self._held else None
+        if hold_at is not None:  # lockstep: the run's samples, then held again
+            self._call(self._run_until, RunUntil.Request(until_index=hold_at))
         deadline = time.monotonic() + 10.0 + ref.size * SAMPLE_PERIOD_S / self.min_rtf
         while True:
             res = self._call(self._get, GetRun.Request(run_id=run_id))
@@ -170,9 +173,32 @@ class RosStage:
         if rec.t_s.size != ref.size:
             raise StageError(f"run {run_id} ended after {rec.t_s.size} of {ref.size} samples: "
                              f"{rec.fault or 'stage restarted'}")
+        if hold_at is not None:
+            self._wait_held(hold_at)
         self._pos = float(rec.laser_m[-1])
         self._last_index = rec.start_index + rec.t_s.size
         return rec
+
+    def _wait_held(self, index: int) -> None:
+        """The run is over when the controller has answered its last sample; the stage
+        holds once it has applied that answer. Wait for that (about one lockstep step), so
+        that the next reset cannot overtake the run's last step."""
+        deadline = time.monotonic() + self.stall_s
+        while True:
+            res = self._call(self._run_until, RunUntil.Request(until_index=index))
+            if res.sample_index >= index:
+                return
+            if time.monotonic() > deadline:
+                raise StageError(f"the stage did not reach sample {index} after the run "
+                                 f"(at {res.sample_index}): simulator stalled?")
+            time.sleep(0.002)
+
+    def release(self) -> None:
+        """Let a stage held between runs go on (the end of an experiment): in lockstep the
+        graph then steps it again with whatever the controller does next."""
+        if self._held:
+            self._call(self._release, Trigger.Request())
+            self._held = False
 
     def mark_group(self, kind: str, phase: str, result: dict, success: bool) -> None:
         """Marker around a whole experiment (a group of runs), at the latest sim time."""

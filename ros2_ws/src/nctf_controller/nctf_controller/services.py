@@ -14,6 +14,7 @@ IDEMPOTENT_SERVICES = frozenset({
     "controller/set_mode", "controller/load_nct", "controller/get_run",
     "controller/start_run",  # a repeated run id is answered "already armed"
     "stage/reset", "stage/release", "stage/set_friction",
+    "stage/run_until",  # to an absolute sample index
 })
 
 

@@ -145,6 +145,7 @@ class TunerNode(Node):
                 self._make_safe()
             finally:
                 self._record_stop(bag)
+                self._release_stage()
                 self._progress(name, res.message, 1.0)
                 self._running = ""
                 self._busy.release()
@@ -183,6 +184,13 @@ class TunerNode(Node):
                 self.get_logger().info(f"bag {res.bag_path}: {res.message_count} messages")
             except StageError as exc:
                 self.get_logger().error(f"recorder stop failed: {exc}")
+
+    def _release_stage(self) -> None:
+        """A lockstep stage is held between an experiment's runs; after it, let it go."""
+        try:
+            self.stage.release()
+        except StageError as exc:
+            self.get_logger().error(f"could not release the stage: {exc}")
 
     def _make_safe(self) -> None:
         """After a failure leave the stage idle (0 A), like a drive after an abort."""
