@@ -4,6 +4,9 @@
 No ROS needed: the plant core and the NCTF core stepped together in this process
 (nctf_controller.stage.InProcessStage), the same ControllerCore the controller node runs.
 `--quick` runs the same pipeline with a reduced step series and a shorter warm-up.
+`--compare-bag BAG` then checks that the bag of a lockstep main job (same seed, same
+--quick) holds the same results, every metric equal, not just close: the graph steps the
+stage exactly as this process does (docs/design.md). Exit 1 if any differs.
 """
 
 from __future__ import annotations
@@ -11,14 +14,16 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import fields
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-for pkg in ("ballscrew_sim", "nctf_controller"):
+for pkg in ("ballscrew_sim", "nctf_controller", "nctf_bringup"):
     sys.path.insert(0, str(ROOT / "ros2_ws/src" / pkg))
 
 from ballscrew_sim.plant import BallscrewPlant  # noqa: E402
 from nctf_controller.procedure import (  # noqa: E402
+    PaperSummary,
     ProcedureConfig,
     format_table,
     paper_table,
@@ -32,6 +37,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="reduced step series and warm-up")
     ap.add_argument("--seed", type=int, default=1, help="laser noise seed")
+    ap.add_argument("--compare-bag", type=Path, metavar="BAG",
+                    help="check a main job's bag against this run (exit 1 on a difference)")
     args = ap.parse_args()
     cfg = ProcedureConfig().quick() if args.quick else ProcedureConfig()
     t0 = time.perf_counter()
@@ -53,7 +60,22 @@ def main() -> int:
     print(format_table(rows))
     print(f"\n{sum(r.meets for r in rows)}/{len(rows)} claims met in "
           f"{time.perf_counter() - t0:.0f} s")
-    return 0
+    return compare_bag(args.compare_bag, summarise(res)) if args.compare_bag else 0
+
+
+def compare_bag(bag: Path, here: PaperSummary) -> int:
+    """0 if the bag's paper summary equals `here` field by field, else 1 (printed)."""
+    from nctf_bringup.paper_report import summary_from_bag
+
+    there, _ = summary_from_bag(bag)
+    differ = [f.name for f in fields(PaperSummary)
+              if getattr(there, f.name) != getattr(here, f.name)]
+    for name in differ:
+        print(f"{name} differs:\n  bag:        {getattr(there, name)}\n"
+              f"  in-process: {getattr(here, name)}")
+    print(f"{bag}: " + (f"{len(differ)} of {len(fields(PaperSummary))} results differ"
+                        if differ else "every result equal to this run's"))
+    return 1 if differ else 0
 
 
 if __name__ == "__main__":

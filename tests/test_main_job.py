@@ -59,3 +59,15 @@ def test_report_has_figures_html_bag_and_timing(report):
     assert any((out / "section6").glob("*.png"))
     assert any((out / "bags").glob("*/metadata.yaml"))
     assert re.search(r"done in \d+ s", stdout)
+
+
+def test_the_bag_holds_exactly_the_in_process_procedures_results(report):
+    """Lockstep through four processes and DDS, recorded and read back: every metric equal
+    to the in-process run of the same procedure and seed (scripts/paper_offline.py)."""
+    out, _ = report
+    bag = next((out / "bags").glob("*run_full_tuning"))
+    p = subprocess.run([sys.executable, str(ROOT / "scripts/paper_offline.py"), "--quick",
+                        "--compare-bag", str(bag)], capture_output=True, text=True,
+                       timeout=600)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    assert "every result equal" in p.stdout
