@@ -19,7 +19,7 @@ import random
 import time
 
 import pytest
-from fault_helpers import StateWatch, open_loop_in_background
+from fault_helpers import StateWatch, open_loop_in_background, wait_controller_mode
 from graph_helpers import Graph, ros_env
 from nctf_bringup.client import GraphClient
 from nctf_msgs.msg import ControllerState
@@ -121,6 +121,9 @@ def test_a_second_experiment_while_one_runs_is_refused_naming_the_first(graph):
                           RunStep.Request(relative=True, step_m=1e-6), 30)
         assert not res.success
         assert "busy" in res.message and "run_open_loop" in res.message, res.message
+        # the tuner arms its run after "started" (reset first: 250 ms once in CI, and a
+        # run armed in between was taken and the experiment refused); wait for it to go
+        wait_controller_mode(client, "open_loop")
         res = client.call(StartRun, "controller/start_run", StartRun.Request(
             run_id="intruder", mode="idle", reference_index=[0], reference_m=[5e-3],
             n_samples=10, start_index=-1), 30)
