@@ -449,7 +449,8 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--trial-duration-s", type=float, default=0.0)
     s = sub.add_parser("step", help="tuner/run_step (Figs. 13-15)")
     g = s.add_mutually_exclusive_group(required=True)
-    g.add_argument("--height-um", type=float, help="step from the present position (um)")
+    g.add_argument("--height-um", type=float,
+                   help="step from the tuner's start position, 5 mm by default (um)")
     g.add_argument("--target-mm", type=float, help="absolute target (mm)")
     s.add_argument("--duration-s", type=float, default=0.0, help="0: by the step height")
     s.add_argument("--compensator", default="", help='"A", "B", "C"; "": the last designed')
