@@ -5,7 +5,10 @@ stage/timing; takes stage/current_command. Two time modes:
 - lockstep: sample k is published, the command answering k is awaited, then one period
   is integrated. Event-driven (each command callback steps once), deterministic.
   If no command comes for `lockstep_resend_s`, the stage holds (does not move), counts
-  a missing command, logs, publishes stage/timing and resends the sample.
+  a missing command, logs, publishes stage/timing and resends the sample. stage/reset
+  with hold stops it on purpose (nothing published) until stage/release, or until
+  stage/run_until lets it run to a given sample index and holds it there again: the
+  tuner runs each of its runs so, and nothing happens to the stage between them.
 - realtime: 5 kHz wall-clock ticks in the executor's own thread (no second Python
   thread fighting for the GIL) hold the last command (zero-order hold). Tick j applies
   the command answering sample j-1 (one sample of computation delay): one that is not
