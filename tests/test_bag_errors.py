@@ -7,6 +7,7 @@ import shutil
 
 import pytest
 from bag_fixtures import write_step_bag
+from mcap.reader import make_reader
 from nctf_bringup.bag.extract import ExtractError, experiment_table, list_experiments
 from nctf_bringup.bag.reader import BagError, BagReader, MissingTopicError
 
@@ -53,9 +54,13 @@ def test_corrupt_chunk_is_skipped_and_named_and_the_later_chunks_still_read(
     src, closed, written = sound_bag
     folder, mcap = copy_bag(src, tmp_path / "sound")
     data = bytearray(mcap.read_bytes())
-    # Damage the compressed payload of one chunk in the middle (framing intact).
-    mid = len(data) // 2
-    data[mid:mid + 64] = os.urandom(64)
+    # Damage the compressed payload of the middle chunk that holds /stage/state (framing
+    # intact): 64 bytes inverted. (Random bytes at the file's middle could land in a
+    # chunk of other topics only, and then no /stage/state message was lost.)
+    chunk = _middle_chunk_with(mcap, "/stage/state")
+    header = 1 + 8 + 8 + 8 + 8 + 4 + 4 + len(chunk.compression) + 8  # Chunk record fields
+    mid = chunk.chunk_start_offset + header + chunk.compressed_size // 2
+    data[mid:mid + 64] = bytes(b ^ 0xFF for b in data[mid:mid + 64])
     with open(mcap, "wb") as fh:
         fh.write(data[: len(data) - 200])  # also lose the summary
     bag = BagReader(folder)
@@ -64,6 +69,15 @@ def test_corrupt_chunk_is_skipped_and_named_and_the_later_chunks_still_read(
     got = [m.data for m in bag.messages(["/stage/state"])]
     assert 0 < len(got) < written["counts"]["/stage/state"]
     assert set(got) <= set(written["state_cdr"])
+
+
+def _middle_chunk_with(mcap_path, topic: str):
+    """The chunk index of the middle one of the chunks holding messages of `topic`."""
+    with open(mcap_path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    channel = next(i for i, c in summary.channels.items() if c.topic == topic)
+    chunks = [c for c in summary.chunk_indexes if channel in c.message_index_offsets]
+    return chunks[len(chunks) // 2]
 
 
 def test_missing_metadata_yaml_is_reported_and_the_mcap_is_still_read(sound_bag, tmp_path):
