@@ -158,6 +158,10 @@ class StateWatch:
         spin_until(self.client, cond, timeout_s, what)
 
     def close(self) -> None:
+        """Stop watching; a second call does nothing."""
+        if not self._subs:
+            return
         for s in self._subs:
             self.client.node.destroy_subscription(s)
+        self._subs = []
         self.client.close()

@@ -209,7 +209,19 @@ def test_tuner_killed_mid_run_leaves_the_lockstep_stage_held_after_the_run_until
     (sim time stops) until stage/release, or until a new tuner's experiment ends."""
     with Graph("auto", nodes=("sim", "controller", "tuner"), time_mode="lockstep") as g:
         client = GraphClient(g.domain)
-        watch = StateWatch(g.domain)
+
+        def index() -> int:
+            """The stage's sample index now (run_until to an index passed does nothing)."""
+            res = client.call(RunUntil, "stage/run_until", RunUntil.Request(until_index=0))
+            assert res.success, res.message
+            return res.sample_index
+
+        def wait_moving_past(k: int, what: str) -> None:
+            end = time.monotonic() + 60
+            while index() <= k + 1000:
+                assert time.monotonic() < end, f"the stage did not run on {what}"
+                time.sleep(0.2)
+
         th = None
         try:
             th, out = open_loop_in_background(g.domain, record_s=3.0, call_timeout_s=20.0)
@@ -218,22 +230,18 @@ def test_tuner_killed_mid_run_leaves_the_lockstep_stage_held_after_the_run_until
             # the run's first sample: the one after the tuner's reset (the simulator logs it)
             k_start = int(re.findall(r"sample (\d+) \(held\)",
                                      proc(g, "sim").log.read_text())[-1])
-
-            def still_for(seconds: float) -> bool:
-                last = watch.states[-1][0] if watch.states else -1
-                watch.spin(seconds)
-                return watch.states[-1][0] == last
-
-            end = time.monotonic() + 120
-            while not still_for(2.0):
+            end, last, still_since = time.monotonic() + 120, -1, time.monotonic()
+            while time.monotonic() - still_since < 2.0:
                 assert time.monotonic() < end, "the stage never held after the run"
-            k_held = watch.states[-1][0]
+                k = index()
+                if k != last:
+                    last, still_since = k, time.monotonic()
+                time.sleep(0.2)
             assert all(g.alive().values()), g.alive()  # sim and controller
-            assert k_held == k_start + 15000, (k_start, k_held)
+            assert last == k_start + 15000, (k_start, last)
             res = client.call(Trigger, "stage/release", Trigger.Request(), 30)
             assert res.success and "released" in res.message, res.message
-            watch.spin_until(lambda: watch.states[-1][0] > k_held + 1000, 60,
-                             "samples after stage/release")
+            wait_moving_past(last, "after stage/release")
             restart(g, "tuner")
             # a new participant: this one still knows the killed tuner's service (no
             # goodbye after SIGKILL), and a request sent on that alone is lost
@@ -245,15 +253,12 @@ def test_tuner_killed_mid_run_leaves_the_lockstep_stage_held_after_the_run_until
             finally:
                 fresh.close()
             assert res.success, res.message
-            k_done = watch.states[-1][0]
-            watch.spin_until(lambda: watch.states[-1][0] > k_done + 1000, 60,
-                             "samples after the new tuner's experiment (released)")
-            print(f"run from sample {k_start}, tuner killed; stage held at {k_held} (the "
+            wait_moving_past(index(), "after the new tuner's experiment (released)")
+            print(f"run from sample {k_start}, tuner killed; stage held at {last} (the "
                   "run's 15000 samples) until released")
         finally:
             if th is not None:
                 th.join(timeout=60)
-            watch.close()
             client.close()
 
 
