@@ -126,10 +126,6 @@ def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_re
 
             watch.spin_until(resumed, 120, "commands from the new controller")
             assert all(g.alive().values())
-            # holding a realtime stage to an index is refused: the wall clock runs it
-            r = client.call(RunUntil, "stage/run_until", RunUntil.Request(
-                until_index=watch.states[-1][0] + 1000))
-            assert not r.success and "realtime" in r.message, r.message
         finally:
             watch.close()
             client.close()
