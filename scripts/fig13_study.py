@@ -67,12 +67,13 @@ def trace() -> None:
     rec, ki = res.fig13["without"].record, res.compensators[-1].ki
     e, T = rec.error_m, float(rec.t_s[1] - rec.t_s[0])
     e_rate = np.diff(e, prepend=e[0]) / T
-    integral = np.cumsum(e_rate - res.open_loop.nct.rate_array(e)) * T
+    nct_rate = res.open_loop.nct.rate_array(e)
+    integral = np.cumsum(e_rate - nct_rate) * T
     print(f"{'t [ms]':>6s} {'e [mm]':>8s} {'v [mm/s]':>9s} {'NCT [mm/s]':>10s} "
           f"{'I [mm]':>7s} {'KI*I [A]':>9s} {'u [A]':>6s}")
     for k in range(0, min(e.size, 5000), 100):
         print(f"{rec.t_s[k] * 1e3:6.0f} {e[k] * 1e3:8.3f} {-e_rate[k] * 1e3:9.1f} "
-              f"{-res.open_loop.nct.rate(e[k]) * 1e3:10.1f} {integral[k] * 1e3:7.3f} "
+              f"{-nct_rate[k] * 1e3:10.1f} {integral[k] * 1e3:7.3f} "
               f"{ki * integral[k]:9.1f} {rec.command_a[k]:6.2f}")
     print(f"KI = {ki / 1e3:.1f} A/mm, KP/KI = {res.compensators[-1].kp / ki * 1e3:.1f} ms")
 

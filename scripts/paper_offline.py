@@ -56,11 +56,12 @@ def main() -> int:
     for p, z, lin in zip(res.fig9, res.fig9_zeta_prac, res.fig9_linear, strict=True):
         print(f"  {p.omega_n_T:5.2f}: {z:8.2f} {p.zeta_limit:8.2f} {lin:8.3f}")
     print()
-    rows = paper_table(summarise(res))
+    summary = summarise(res)
+    rows = paper_table(summary)
     print(format_table(rows))
     print(f"\n{sum(r.meets for r in rows)}/{len(rows)} claims met in "
           f"{time.perf_counter() - t0:.0f} s")
-    return compare_bag(args.compare_bag, summarise(res)) if args.compare_bag else 0
+    return compare_bag(args.compare_bag, summary) if args.compare_bag else 0
 
 
 def compare_bag(bag: Path, here: PaperSummary) -> int:

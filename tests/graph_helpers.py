@@ -54,6 +54,22 @@ def domain_id() -> contextlib.AbstractContextManager[int]:
     return _graph.hold_domain()
 
 
+@contextlib.contextmanager
+def in_process_node(make_node, args: list[str] | None = None):
+    """A node of ours built in this process on a private domain (its callbacks called
+    directly by the test, no DDS timing), destroyed with its context afterwards."""
+    import rclpy
+
+    with domain_id() as dom:
+        rclpy.init(domain_id=dom, args=args)
+        node = make_node()
+        try:
+            yield node
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
+
+
 def ros_env(
     install: Path | None = REPO_INSTALL,
     domain: int | None = None,

@@ -6,23 +6,16 @@ with the reason, never start on the new simulator's timeline."""
 from __future__ import annotations
 
 import pytest
-import rclpy
 from ballscrew_sim.sim_node import cdr_state
-from graph_helpers import domain_id
+from graph_helpers import in_process_node
 from nctf_controller.controller_node import ControllerNode
 from nctf_msgs.srv import GetRun, StartRun
 
 
 @pytest.fixture
 def controller():
-    with domain_id() as dom:
-        rclpy.init(domain_id=dom)
-        node = ControllerNode()
-        try:
-            yield node
-        finally:
-            node.destroy_node()
-            rclpy.try_shutdown()
+    with in_process_node(ControllerNode) as node:
+        yield node
 
 
 def feed(node: ControllerNode, k: int, x_m: float = 5e-3) -> None:

@@ -5,22 +5,16 @@ tested through the graph (tests/test_faults_requests.py, tests/test_graph_tuning
 from __future__ import annotations
 
 import pytest
-import rclpy
 from ballscrew_sim.sim_node import SimNode
-from graph_helpers import domain_id
+from graph_helpers import in_process_node
 from nctf_msgs.srv import RunUntil
 
 
 @pytest.fixture
 def realtime_sim():
-    with domain_id() as dom:
-        rclpy.init(domain_id=dom, args=["--ros-args", "-p", "time_mode:=realtime"])
-        node = SimNode()  # the 5 kHz tick loop is main()'s, not started here
-        try:
-            yield node
-        finally:
-            node.destroy_node()
-            rclpy.try_shutdown()
+    # the 5 kHz tick loop is main()'s, not started here
+    with in_process_node(SimNode, ["--ros-args", "-p", "time_mode:=realtime"]) as node:
+        yield node
 
 
 def test_run_until_is_refused_in_realtime_naming_the_time_mode(realtime_sim):
