@@ -380,6 +380,8 @@ class Graph:
                 sim["seed"] = int(self.seed)
             for name, value in sim.items():
                 ros_args += ["-p", f"{name}:={_param_text(value)}"]
+        if spec.key == "controller" and self.time_mode == "realtime":
+            ros_args += ["-p", "control_reliability:=best_effort"]
         return [str(self.executable(spec)), "--ros-args", *ros_args]
 
     # -- start ------------------------------------------------------------------------

@@ -78,11 +78,21 @@ def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_re
             res = client.call(SetControllerMode, "controller/set_mode",
                               SetControllerMode.Request(mode="open_loop", current_a=0.3))
             assert res.success, res.message
-            watch.spin_until(lambda: sum(1 for s in watch.states if s[2] > 0.2) > 250, 30,
-                             "the move")
+            # the move under way, and this client receiving the controller's commands
+            # (its subscription matched: the newest command is known after the kill)
+            watch.spin_until(lambda: sum(1 for s in watch.states if s[2] > 0.2) > 250
+                             and len(watch.commands) > 100, 30, "the move")
             kill(g, "controller")
             t_kill = time.monotonic()
             watch.spin(1.5)
+            # On a loaded machine the dead controller's last commands can reach the
+            # simulator late (seen: taken 48 ticks after the sample they answer, 1.5 s
+            # of wall time after the kill). A command older than watchdog_samples is
+            # never taken, so once the simulator is 1 s of samples past the newest
+            # command this client saw, the last watchdog trip in its log is the final one.
+            newest = max(watch.commands)
+            watch.spin_until(lambda: watch.states[-1][0] > newest + 5000, 60,
+                             "1 s of samples after the dead controller's last command")
             trips = re.findall(r"0 A at tick (\d+) \(last command, answering sample "
                                r"(-?\d+), taken at tick (-?\d+)\)",
                                proc(g, "sim").log.read_text())

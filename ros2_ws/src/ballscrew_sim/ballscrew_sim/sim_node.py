@@ -53,10 +53,13 @@ from .plant import BallscrewPlant
 NODE_NAME = "ballscrew_sim"
 STREAM_QOS = QoSProfile(depth=25000, reliability=ReliabilityPolicy.RELIABLE)
 """Reliable, 5 s deep at 5 kHz: a recorder lagging by up to 5 s loses nothing."""
-LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-"""The control loop's own subscription: only the newest sample/command matters. In
-lockstep one is in flight at a time anyway; in realtime a reader that fell behind
-answers the newest sample instead of working through a backlog of stale ones."""
+def command_qos(lockstep: bool) -> QoSProfile:
+    """The command subscription, one deep: only the newest command matters. Reliable in
+    lockstep (one in flight; a lost one would stall until the resend), best effort in
+    realtime, where a retransmitted command is late anyway (the watchdog ignores stale
+    ones) and retransmission backlogs only delay the fresh ones."""
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE if lockstep
+                      else ReliabilityPolicy.BEST_EFFORT)
 
 NODE_PARAMS: dict[str, tuple[object, str]] = {
     "time_mode": ("lockstep", "lockstep (deterministic) or realtime (5 kHz wall clock)"),
@@ -72,6 +75,8 @@ NODE_PARAMS: dict[str, tuple[object, str]] = {
     "lockstep_resend_s": (0.5, "lockstep: republish the waiting sample after this wall time"),
 }
 
+RESUMED_LOG_TICKS = 5000
+"""Realtime: a command stream back after this many ticks (1 s) without is logged."""
 _INT_PARAMS = ("watchdog_samples", "clock_every", "stats_every", "truth_every")
 """Counts in samples, >= 1; read per sample from attributes, refreshed on a change."""
 
@@ -161,7 +166,7 @@ class SimNode(Node):
             Clock, "/clock", QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
         self.pub_timing = self.create_publisher(TimingStats, "stage/timing", 10)
         self.create_subscription(CurrentCommand, "stage/current_command", self._on_command,
-                                 LATEST_QOS, raw=True)
+                                 command_qos(self.lockstep), raw=True)
         self.create_service(ResetStage, "stage/reset", self._on_reset)
         self.create_service(Trigger, "stage/release", self._on_release)
         self.create_service(RunUntil, "stage/run_until", self._on_run_until)
@@ -351,6 +356,11 @@ class SimNode(Node):
             # one (delivered late, e.g. from a controller that has died since) neither
             # feeds the watchdog nor drives the motor.
             if cmd is not None and cmd[0] != self._rt_last_seen and self.k - cmd[0] < limit:
+                if self._rt_last_seen < 0 or self._rt_since_cmd >= RESUMED_LOG_TICKS:
+                    self.get_logger().info(
+                        f"commands {'resumed' if self._rt_last_seen >= 0 else 'started'}: "
+                        f"answering sample {cmd[0]}, taken at tick {self.k + 1} after "
+                        f"{self._rt_since_cmd} ticks without")
                 self._rt_last_seen, self._rt_since_cmd = cmd[0], 0
                 self._rt_taken_tick = self.k + 1
                 self._rt_current = cmd[1]
@@ -463,7 +473,10 @@ def spin_realtime(executor, node: SimNode, stop: threading.Event) -> None:
     """Realtime: ticks at 5 kHz of wall time between executor events, in one thread.
 
     Between ticks the executor waits for events (commands, services) until the next
-    tick is due; a tick that is due runs first. Fallen far behind (>50 ms, e.g. the
+    tick is due; a tick that is due runs first, and then one waiting event is served
+    even when the loop is behind: the controller sends one command per tick, so that
+    keeps the event queue from growing without bound on a loaded machine (services
+    and commands starved for minutes before). Fallen far behind (>50 ms, e.g. the
     machine stalled), the schedule restarts from now rather than racing to catch up."""
     T = node.plant.params.sample_period_s
     next_t = time.perf_counter() + T
@@ -474,6 +487,7 @@ def spin_realtime(executor, node: SimNode, stop: threading.Event) -> None:
             next_t += T
             if now - next_t > 0.05:
                 next_t = now + T
+            executor.spin_once(timeout_sec=0.0)
             continue
         executor.spin_once(timeout_sec=next_t - now)
 

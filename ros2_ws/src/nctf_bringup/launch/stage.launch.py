@@ -7,7 +7,8 @@
 Each node loads its parameter YAML from this package's config/ (stage_table1.yaml,
 controller.yaml, tuner.yaml: the nodes' defaults, written out), then params_file if
 given (a ROS parameter file with sections per node name, or `/**` for all), then the
-time_mode and seed arguments. Without a ROS 2 distro, ./scripts/graph.py up starts the
+time_mode and seed arguments (time_mode also sets the controller's control_reliability:
+best_effort in realtime). Without a ROS 2 distro, ./scripts/graph.py up starts the
 same graph from the same executables.
 """
 
@@ -50,7 +51,9 @@ def _nodes(context):
                          {"time_mode": arg("time_mode"), "seed": int(arg("seed"))}],
              output="screen", ros_arguments=ros_args),
         Node(package="nctf_controller", executable="controller_node", name="nctf_controller",
-             parameters=files("controller_params", "controller.yaml"),
+             parameters=[*files("controller_params", "controller.yaml"),
+                         {"control_reliability": "best_effort"
+                          if arg("time_mode") == "realtime" else "reliable"}],
              output="screen", ros_arguments=ros_args),
         Node(package="nctf_controller", executable="tuner_node", name="nctf_tuner",
              parameters=files("tuner_params", "tuner.yaml"),

@@ -41,10 +41,13 @@ from .stage import ControlSetup
 NODE_NAME = "nctf_controller"
 STREAM_QOS = QoSProfile(depth=25000, reliability=ReliabilityPolicy.RELIABLE)
 """Reliable, 5 s deep at 5 kHz: a recorder lagging by up to 5 s loses nothing."""
-LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-"""The control loop's own subscription: only the newest sample/command matters. In
-lockstep one is in flight at a time anyway; in realtime a reader that fell behind
-answers the newest sample instead of working through a backlog of stale ones."""
+CONTROL_RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE,
+                       "best_effort": ReliabilityPolicy.BEST_EFFORT}
+"""stage/state subscription, one deep: only the newest sample matters. Reliable for
+lockstep (one sample in flight; a lost one would wait for the simulator's resend).
+Best effort for realtime: a reliable reader that fell behind (a restarted controller
+on a loaded machine) was sent the backlog and answered samples seconds old, which the
+simulator's watchdog rightly ignores; a best-effort one answers the newest."""
 SAMPLE_PERIOD_S = 2e-4
 MAX_TRACES = 8  # finished run traces kept for get_run
 
@@ -64,7 +67,10 @@ PARAMS: dict[str, tuple[object, str, FloatingPointRange | None]] = {
                                 None),
     "pid.tracking_time_constant": (0.0, "back-calculation tracking time (s); 0: auto", None),
     "state_every": (1, "publish controller/state every N samples", None),
+    "control_reliability": ("reliable", "stage/state subscription: reliable (lockstep) or "
+                            "best_effort (realtime); start-up only (read-only)", None),
 }
+READ_ONLY = ("control_reliability",)
 
 
 # -- CDR (little endian, XCDR1 as Fast DDS writes it) -----------------------------------
@@ -113,11 +119,15 @@ class ControllerNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         for name, (default, desc, rng) in PARAMS.items():
-            d = ParameterDescriptor(description=desc)
+            d = ParameterDescriptor(description=desc, read_only=name in READ_ONLY)
             if rng is not None:
                 d.floating_point_range = [rng]
             self.declare_parameter(name, default, d)
         self.cfg = {n: self.get_parameter(n).value for n in PARAMS}
+        reliability = self.cfg["control_reliability"]
+        if reliability not in CONTROL_RELIABILITY:
+            raise ValueError(f"control_reliability {reliability!r}: expected "
+                             f"{' or '.join(CONTROL_RELIABILITY)}")
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.core = ControllerCore(SAMPLE_PERIOD_S, float(self.cfg["u_max_a"]))
@@ -126,6 +136,7 @@ class ControllerNode(Node):
         self.reference_m: float | None = None
         self.last_k = -1
         self.last_cmd = 0.0
+        self._stage_seen = False  # for the one "first stage sample" log line
         self.last_sample_wall = time.monotonic()
         self._armed_wall = self.last_sample_wall
         self._state_every = int(self.cfg["state_every"])
@@ -137,8 +148,9 @@ class ControllerNode(Node):
 
         self.pub_cmd = self.create_publisher(CurrentCommand, "stage/current_command", STREAM_QOS)
         self.pub_state = self.create_publisher(ControllerState, "controller/state", STREAM_QOS)
-        self.create_subscription(StageState, "stage/state", self._on_state, LATEST_QOS,
-                                 raw=True)
+        self.create_subscription(
+            StageState, "stage/state", self._on_state,
+            QoSProfile(depth=1, reliability=CONTROL_RELIABILITY[reliability]), raw=True)
         self.create_subscription(PositionReference, "reference", self._on_reference, 10)
         self.create_service(SetControllerMode, "controller/set_mode", self._on_set_mode)
         self.create_service(LoadNct, "controller/load_nct", self._on_load_nct)
@@ -151,6 +163,10 @@ class ControllerNode(Node):
         sec, nsec, k, x, current, saturated, fault = cdr_state(data)
         with self._lock:
             self.last_sample_wall = time.monotonic()
+            if not self._stage_seen:
+                self._stage_seen = True
+                self.get_logger().info(
+                    f"first stage sample: {k} (table at {x * 1e3:.3f} mm); answering each")
             if k == self.last_k:  # the stage resent a sample: answer again, do not step
                 self.pub_cmd.publish(cdr_command(sec, nsec, k, self.last_cmd))
                 return
