@@ -62,11 +62,13 @@ def in_process_node(make_node, args: list[str] | None = None):
 
     with domain_id() as dom:
         rclpy.init(domain_id=dom, args=args)
-        node = make_node()
+        node = None
         try:
+            node = make_node()  # may raise (a refused parameter): the context still ends
             yield node
         finally:
-            node.destroy_node()
+            if node is not None:
+                node.destroy_node()
             rclpy.try_shutdown()
 
 
