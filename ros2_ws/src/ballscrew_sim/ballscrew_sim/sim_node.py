@@ -53,6 +53,8 @@ from .plant import BallscrewPlant
 NODE_NAME = "ballscrew_sim"
 STREAM_QOS = QoSProfile(depth=25000, reliability=ReliabilityPolicy.RELIABLE)
 """Reliable, 5 s deep at 5 kHz: a recorder lagging by up to 5 s loses nothing."""
+
+
 def command_qos(lockstep: bool) -> QoSProfile:
     """The command subscription, one deep: only the newest command matters. Reliable in
     lockstep (one in flight; a lost one would stall until the resend), best effort in
@@ -60,6 +62,7 @@ def command_qos(lockstep: bool) -> QoSProfile:
     ones) and retransmission backlogs only delay the fresh ones."""
     return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE if lockstep
                       else ReliabilityPolicy.BEST_EFFORT)
+
 
 NODE_PARAMS: dict[str, tuple[object, str]] = {
     "time_mode": ("lockstep", "lockstep (deterministic) or realtime (5 kHz wall clock)"),
