@@ -380,8 +380,8 @@ class Graph:
                 sim["seed"] = int(self.seed)
             for name, value in sim.items():
                 ros_args += ["-p", f"{name}:={_param_text(value)}"]
-        if spec.key == "controller" and self.time_mode == "realtime":
-            ros_args += ["-p", "control_reliability:=best_effort"]
+        if spec.key == "controller" and self.time_mode is not None:
+            ros_args += ["-p", f"time_mode:={self.time_mode}"]  # the stage's, told
         return [str(self.executable(spec)), "--ros-args", *ros_args]
 
     # -- start ------------------------------------------------------------------------

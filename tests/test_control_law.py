@@ -188,3 +188,31 @@ def test_non_finite_measurement_is_refused():
 def test_state_before_any_step_is_zero():
     s = ControllerCore(T).state()
     assert (s.mode, s.e, s.e_rate, s.u, s.frozen) == (IDLE, 0.0, 0.0, 0.0, False)
+
+
+def test_missed_samples_count_as_elapsed_time():
+    """A step `periods` sample periods after the last (samples missed in realtime) is the
+    same as the last of that many steps with the measurement and reference held."""
+    # velocity: a 3 um move over 3 periods is 5 mm/s, not 15
+    core = ControllerCore(T)
+    core.reset(1e-3)
+    core.step(1e-3 + 3e-6, 1e-3, periods=3)
+    assert core.state().e_rate == pytest.approx(-3e-6 / (3 * T))
+    # integral: one step over 3 periods integrates up as three held steps
+    kw = dict(mode=NCTF, nct=NCT, kp=500.0, ki=1e5)
+    a, b = ControllerCore(T), ControllerCore(T)
+    for c in (a, b):
+        c.configure(**kw)
+        c.reset(1e-3)
+        c.step(1e-3, 1.001e-3)
+    a.step(1e-3, 1.001e-3, periods=3)
+    for _ in range(3):
+        b.step(1e-3, 1.001e-3)
+    assert a._comp.integral == pytest.approx(b._comp.integral, rel=1e-12)
+    assert a._comp.integral > 0.0
+    # open loop: a 5-sample current ends after 5 periods, however they were stepped
+    core = ControllerCore(T)
+    core.configure(mode=OPEN_LOOP, current_a=1.0, duration_s=5 * T)
+    assert [core.step(0.0, 0.0, periods=p) for p in (1, 3, 1, 1)] == [1.0, 1.0, 1.0, 0.0]
+    with pytest.raises(ValueError, match="periods must be >= 1"):
+        core.step(0.0, 0.0, periods=0)

@@ -1,16 +1,19 @@
-"""The control loop's QoS follows the time mode: reliable in lockstep, best effort in
-realtime (docs/faults.md: a restarted reliable reader was sent seconds of old samples).
+"""The controller follows the simulator's time mode: in lockstep its stage/state
+subscription is reliable and a gap in sample indexes is a stage reset; in realtime it
+is best effort (docs/faults.md: a restarted reliable reader was sent seconds of old
+samples) and a gap is samples it missed, held in a run's trace and counted.
 
-The nodes are built in-process (no spinning) and their subscriptions inspected; the graph
-launcher's command line is checked without starting anything.
+The nodes are built in-process and fed by calling their callbacks; the graph launcher's
+command line is checked without starting anything.
 """
 
 from __future__ import annotations
 
 import pytest
-from ballscrew_sim.sim_node import SimNode
+from ballscrew_sim.sim_node import SimNode, cdr_state
 from graph_helpers import graph, in_process_node
 from nctf_controller.controller_node import ControllerNode
+from nctf_msgs.srv import GetRun, StartRun
 from rclpy.qos import ReliabilityPolicy
 
 RELIABLE, BEST_EFFORT = ReliabilityPolicy.RELIABLE, ReliabilityPolicy.BEST_EFFORT
@@ -21,42 +24,78 @@ def reliability(node, topic: str) -> ReliabilityPolicy:
     return sub.qos_profile.reliability
 
 
+def mode_args(mode: str) -> list[str]:
+    return ["--ros-args", "-p", f"time_mode:={mode}"]
+
+
 @pytest.mark.parametrize(("args", "expected"), [
-    ([], RELIABLE),
-    (["--ros-args", "-p", "control_reliability:=best_effort"], BEST_EFFORT),
+    ([], RELIABLE), (mode_args("lockstep"), RELIABLE), (mode_args("realtime"), BEST_EFFORT),
 ])
-def test_controller_stage_state_subscription_reliability(args, expected):
+def test_controller_stage_state_subscription_follows_the_time_mode(args, expected):
     with in_process_node(ControllerNode, args) as node:
         assert reliability(node, "/stage/state") == expected
 
 
-def test_controller_refuses_an_unknown_reliability_naming_the_choices():
-    args = ["--ros-args", "-p", "control_reliability:=sometimes"]
-    with (pytest.raises(ValueError, match="'sometimes': expected reliable or best_effort"),
-          in_process_node(ControllerNode, args)):
+def test_controller_refuses_an_unknown_time_mode_naming_the_choices():
+    with (pytest.raises(ValueError, match="'sometimes': expected lockstep or realtime"),
+          in_process_node(ControllerNode, mode_args("sometimes"))):
         pass
 
 
-def test_control_reliability_is_read_only():
+def test_controller_time_mode_is_read_only():
     from rclpy.parameter import Parameter
 
     with in_process_node(ControllerNode) as node:
-        (res,) = node.set_parameters([Parameter("control_reliability", value="best_effort")])
+        (res,) = node.set_parameters([Parameter("time_mode", value="realtime")])
         assert not res.successful and "read-only" in res.reason, res
-        assert node.get_parameter("control_reliability").value == "reliable"
+        assert node.get_parameter("time_mode").value == "lockstep"
 
 
 @pytest.mark.parametrize(("mode", "expected"), [("lockstep", RELIABLE),
                                                 ("realtime", BEST_EFFORT)])
 def test_simulator_command_subscription_follows_its_time_mode(mode, expected):
-    with in_process_node(SimNode, ["--ros-args", "-p", f"time_mode:={mode}"]) as node:
+    with in_process_node(SimNode, mode_args(mode)) as node:
         assert reliability(node, "/stage/current_command") == expected
 
 
-@pytest.mark.parametrize(("mode", "best_effort"), [(None, False), ("lockstep", False),
-                                                   ("realtime", True)])
-def test_graph_starts_the_controller_best_effort_in_realtime_only(mode, best_effort):
+@pytest.mark.parametrize("mode", [None, "lockstep", "realtime"])
+def test_graph_tells_the_controller_the_time_mode(mode):
     g = graph.Graph(0, time_mode=mode)
     cmd = g.command(graph.NODE_BY_KEY["controller"])
-    assert ("control_reliability:=best_effort" in cmd) == best_effort, cmd
-    assert not any("control_reliability" in a for a in g.command(graph.NODE_BY_KEY["sim"]))
+    told = [a for a in cmd if a.startswith("time_mode:=")]
+    assert told == ([] if mode is None else [f"time_mode:={mode}"]), cmd
+
+
+def _open_loop_run(node: ControllerNode, feed: list[tuple[int, float]], n: int):
+    """Arm an n-sample 1 A open-loop run at sample 1 and feed (index, position) samples."""
+    req = StartRun.Request(run_id="r", mode="open_loop", current_a=1.0,
+                           current_duration_s=1.0, reference_index=[0],
+                           reference_m=[0.0], n_samples=n, start_index=1)
+    assert node._on_start_run(req, StartRun.Response()).success
+    for k, x in feed:
+        node._on_state(cdr_state(0, 0, k, x, 0, 0.0, False, False, ""))
+    return node._on_get_run(GetRun.Request(run_id="r"), GetRun.Response())
+
+
+def test_realtime_gap_is_held_and_counted_in_the_run():
+    # samples 1, 2, then 6 (3, 4, 5 missed), 7: the table moves 1 um per sample
+    feed = [(k, 5e-3 + k * 1e-6) for k in (0, 1, 2, 6, 7)]
+    with in_process_node(ControllerNode, mode_args("realtime")) as node:
+        res = _open_loop_run(node, feed, 7)
+    assert res.done and res.fault == "" and res.missed_samples == 3, res.message
+    x = [round((p - 5e-3) * 1e6, 6) for p in res.position_m]
+    assert x == [1, 2, 2, 2, 2, 6, 7]  # held over the missed samples, then on time
+    assert res.time_s[-1] == pytest.approx(6 * 2e-4)
+    assert "3 of them missed" in res.message
+
+
+def test_gap_in_lockstep_and_jump_in_realtime_are_stage_resets():
+    feed = [(0, 5e-3), (1, 5e-3), (2, 5e-3), (4, 5e-3)]
+    with in_process_node(ControllerNode, mode_args("lockstep")) as node:
+        res = _open_loop_run(node, feed, 7)
+    assert res.done and "stage reset mid-run" in res.fault and res.missed_samples == 0
+    # realtime, but the table moved 1 mm in 2 sample periods: a reset, not a miss
+    feed = [(0, 5e-3), (1, 5e-3), (2, 5e-3), (4, 6e-3)]
+    with in_process_node(ControllerNode, mode_args("realtime")) as node:
+        res = _open_loop_run(node, feed, 7)
+    assert res.done and "stage reset mid-run" in res.fault, res.fault

@@ -9,8 +9,8 @@ nctf_controller:
     antiwindup: true            # conditionally-freeze antiwindup, Eq. 6
     u_max_a: 6.0                # amplifier limit us of Eq. 6 (A)
     state_every: 1              # publish controller/state every N samples
-    control_reliability: reliable  # stage/state QoS: reliable (lockstep), best_effort
-                                   # (realtime; the launch file and graph.py set it)
+    time_mode: lockstep         # the simulator's (the launch file and graph.py pass it):
+                                # stage/state QoS, and how a gap in sample indexes is read
     pid:                        # the conventional PID baseline (mode pid)
       p: 0.0                    # proportional gain (A/m)
       i: 0.0                    # integral gain (A/(m s))

@@ -7,9 +7,9 @@
 Each node loads its parameter YAML from this package's config/ (stage_table1.yaml,
 controller.yaml, tuner.yaml: the nodes' defaults, written out), then params_file if
 given (a ROS parameter file with sections per node name, or `/**` for all), then the
-time_mode and seed arguments (time_mode also sets the controller's control_reliability:
-best_effort in realtime). Without a ROS 2 distro, ./scripts/graph.py up starts the
-same graph from the same executables.
+time_mode and seed arguments (time_mode goes to the controller too: its stage/state
+QoS and how it reads a gap in sample indexes follow it). Without a ROS 2 distro,
+./scripts/graph.py up starts the same graph from the same executables.
 """
 
 from pathlib import Path
@@ -52,8 +52,7 @@ def _nodes(context):
              output="screen", ros_arguments=ros_args),
         Node(package="nctf_controller", executable="controller_node", name="nctf_controller",
              parameters=[*files("controller_params", "controller.yaml"),
-                         {"control_reliability": "best_effort"
-                          if arg("time_mode") == "realtime" else "reliable"}],
+                         {"time_mode": arg("time_mode")}],
              output="screen", ros_arguments=ros_args),
         Node(package="nctf_controller", executable="tuner_node", name="nctf_tuner",
              parameters=files("tuner_params", "tuner.yaml"),

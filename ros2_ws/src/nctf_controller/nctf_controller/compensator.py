@@ -92,8 +92,10 @@ class NctfCompensator:
         """Integrator state (A) that the next ``update`` will use."""
         return self._ui
 
-    def update(self, e_m: float, e_rate_m_per_s: float) -> float:
-        """One sample: error (m) and error rate (m/s) in, current (A) out."""
+    def update(self, e_m: float, e_rate_m_per_s: float, periods: int = 1) -> float:
+        """One sample: error (m) and error rate (m/s) in, current (A) out. ``periods``
+        sample periods since the last update (more than 1 after missed samples): the
+        integral takes up over all of them, as held."""
         nct_rate = self._rate(e_m)
         up = e_rate_m_per_s - nct_rate
         uo = self.kp * up
@@ -102,7 +104,7 @@ class NctfCompensator:
         u_max = self.u_max
         frozen = self.antiwindup and (v > u_max or v < -u_max) and up * ui >= 0.0
         if not frozen:
-            self._ui = ui + self._ki_t * up
+            self._ui = ui + self._ki_t * up * periods
         u = u_max if v > u_max else (-u_max if v < -u_max else v)
         self.e = e_m
         self.e_rate = e_rate_m_per_s

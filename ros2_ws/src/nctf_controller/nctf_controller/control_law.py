@@ -196,27 +196,32 @@ class ControllerCore:
         self._k_open = 0
         self._clear_last()
 
-    def step(self, x_meas_m: float, x_ref_m: float) -> float:
+    def step(self, x_meas_m: float, x_ref_m: float, periods: int = 1) -> float:
         """One sample: measured and reference position (m) in, current (A) out.
 
-        Raises ValueError for a non-finite measurement or reference (state unchanged).
+        ``periods``: sample periods since the last step, 1 unless samples were missed
+        (a realtime controller that fell behind); velocity, integral and the open-loop
+        duration then count the time that passed. Raises ValueError for a non-finite
+        measurement or reference, or periods < 1 (state unchanged).
         """
         if not (math.isfinite(x_meas_m) and math.isfinite(x_ref_m)):
             raise ValueError(f"non-finite input: x_meas={x_meas_m!r}, x_ref={x_ref_m!r}")
-        e_rate = -self._vel.update(x_meas_m)
+        if periods < 1:
+            raise ValueError(f"periods must be >= 1, got {periods!r}")
+        e_rate = -self._vel.update(x_meas_m, periods)
         e = x_ref_m - x_meas_m
         mode = self._mode
         if mode in (NCTF, P_NCTF):
-            u = self._comp.update(e, e_rate)
+            u = self._comp.update(e, e_rate, periods)
         elif mode == OPEN_LOOP:
             k = self._k_open
             if self._n_open < 0 or k < self._n_open:
                 u = self._current
-                self._k_open = k + 1
+                self._k_open = k + periods
             else:
                 u = 0.0
         elif mode == PID:
-            u = self._pid.compute_command(e, e_rate, self.T)
+            u = self._pid.compute_command(e, e_rate, self.T * periods)
             u_max = self.u_max
             u = u_max if u > u_max else (-u_max if u < -u_max else u)
         else:

@@ -41,14 +41,18 @@ from .stage import ControlSetup
 NODE_NAME = "nctf_controller"
 STREAM_QOS = QoSProfile(depth=25000, reliability=ReliabilityPolicy.RELIABLE)
 """Reliable, 5 s deep at 5 kHz: a recorder lagging by up to 5 s loses nothing."""
-CONTROL_RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE,
-                       "best_effort": ReliabilityPolicy.BEST_EFFORT}
-"""stage/state subscription, one deep: only the newest sample matters. Reliable for
-lockstep (one sample in flight; a lost one would wait for the simulator's resend).
-Best effort for realtime: a reliable reader that fell behind (a restarted controller
-on a loaded machine) was sent the backlog and answered samples seconds old, which the
-simulator's watchdog rightly ignores; a best-effort one answers the newest."""
+STATE_RELIABILITY = {"lockstep": ReliabilityPolicy.RELIABLE,
+                     "realtime": ReliabilityPolicy.BEST_EFFORT}
+"""stage/state subscription per time mode, one deep: only the newest sample matters.
+Reliable for lockstep (one sample in flight; a lost one would wait for the simulator's
+resend). Best effort for realtime: a reliable reader that fell behind (a restarted
+controller on a loaded machine) was sent the backlog and answered samples seconds old,
+which the simulator's watchdog rightly ignores; a best-effort one answers the newest."""
 SAMPLE_PERIOD_S = 2e-4
+RESET_SPEED_M_S = 0.5
+"""Realtime: a gap in sample indexes whose position jump needs more than this speed is a
+stage reset, not missed samples (the stage tops out near 0.17 m/s: 45 V over the 0.086
+V s/rad back EMF, 2 mm per turn)."""
 MAX_TRACES = 8  # finished run traces kept for get_run
 
 _GAIN = FloatingPointRange(from_value=0.0, to_value=1e9, step=0.0)
@@ -67,10 +71,11 @@ PARAMS: dict[str, tuple[object, str, FloatingPointRange | None]] = {
                                 None),
     "pid.tracking_time_constant": (0.0, "back-calculation tracking time (s); 0: auto", None),
     "state_every": (1, "publish controller/state every N samples", None),
-    "control_reliability": ("reliable", "stage/state subscription: reliable (lockstep) or "
-                            "best_effort (realtime); start-up only (read-only)", None),
+    "time_mode": ("lockstep", "the simulator's time mode, lockstep or realtime: the "
+                  "stage/state QoS, and whether a gap in sample indexes is a stage reset "
+                  "(lockstep) or missed samples (realtime); start-up only", None),
 }
-READ_ONLY = ("control_reliability",)
+READ_ONLY = ("time_mode",)
 
 
 # -- CDR (little endian, XCDR1 as Fast DDS writes it) -----------------------------------
@@ -124,10 +129,12 @@ class ControllerNode(Node):
                 d.floating_point_range = [rng]
             self.declare_parameter(name, default, d)
         self.cfg = {n: self.get_parameter(n).value for n in PARAMS}
-        reliability = self.cfg["control_reliability"]
-        if reliability not in CONTROL_RELIABILITY:
-            raise ValueError(f"control_reliability {reliability!r}: expected "
-                             f"{' or '.join(CONTROL_RELIABILITY)}")
+        time_mode = self.cfg["time_mode"]
+        if time_mode not in STATE_RELIABILITY:
+            raise ValueError(f"time_mode {time_mode!r}: expected "
+                             f"{' or '.join(STATE_RELIABILITY)}")
+        self.realtime = time_mode == "realtime"
+        self.missed_samples = 0  # realtime: stage samples never received, since start-up
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.core = ControllerCore(SAMPLE_PERIOD_S, float(self.cfg["u_max_a"]))
@@ -136,6 +143,7 @@ class ControllerNode(Node):
         self.reference_m: float | None = None
         self.last_k = -1
         self.last_cmd = 0.0
+        self.last_x = 0.0  # laser position of sample last_k (m)
         self._stage_seen = False  # for the one "first stage sample" log line
         self.last_sample_wall = time.monotonic()
         self._armed_wall = self.last_sample_wall
@@ -150,7 +158,7 @@ class ControllerNode(Node):
         self.pub_state = self.create_publisher(ControllerState, "controller/state", STREAM_QOS)
         self.create_subscription(
             StageState, "stage/state", self._on_state,
-            QoSProfile(depth=1, reliability=CONTROL_RELIABILITY[reliability]), raw=True)
+            QoSProfile(depth=1, reliability=STATE_RELIABILITY[time_mode]), raw=True)
         self.create_subscription(PositionReference, "reference", self._on_reference, 10)
         self.create_service(SetControllerMode, "controller/set_mode", self._on_set_mode)
         self.create_service(LoadNct, "controller/load_nct", self._on_load_nct)
@@ -174,8 +182,16 @@ class ControllerNode(Node):
             if restarted and self.armed is not None:
                 self._fail_armed(f"simulator restarted (sample index went back from "
                                  f"{self.last_k} to {k}) after the run was armed")
+            periods = 1
             if self.armed is not None and (self.armed[1] < 0 or k >= self.armed[1]):
                 self._start_run(x, k)
+            elif (self.realtime and self.last_k >= 0 and k > self.last_k + 1 and abs(
+                    x - self.last_x) <= RESET_SPEED_M_S * (k - self.last_k) * SAMPLE_PERIOD_S):
+                # realtime: samples this controller never got (it fell behind; the
+                # stage held the last command meanwhile), not a reset (a jump no motion
+                # could make in that time)
+                periods = k - self.last_k
+                self._missed(periods - 1)
             elif k != self.last_k + 1:
                 if self.last_k >= 0:
                     why = (f"simulator restarted (sample index went back from {self.last_k}"
@@ -189,12 +205,12 @@ class ControllerNode(Node):
             run = self.run
             ref = run.reference() if run is not None else self._hold_reference(x)
             try:
-                u = self.core.step(x, ref)
+                u = self.core.step(x, ref, periods)
             except ValueError as exc:
                 self.get_logger().error(f"sample {k}: {exc}; commanding 0 A",
                                         throttle_duration_sec=1.0)
                 u = 0.0
-            self.last_k, self.last_cmd = k, u
+            self.last_k, self.last_cmd, self.last_x = k, u, x
             self.pub_cmd.publish(cdr_command(sec, nsec, k, u))
             if run is not None:
                 run.record(x, ref, u, current, saturated, self.core.state().frozen, fault)
@@ -202,6 +218,19 @@ class ControllerNode(Node):
                     self._finish_run("")
             if k % self._state_every == 0:
                 self._publish_state(sec, nsec, k, x, ref, u)
+
+    def _missed(self, n: int) -> None:
+        """Count n missed samples; a run in progress holds its last entry over them
+        (and ends if they complete it)."""
+        self.missed_samples += n
+        self.get_logger().warn(f"missed {n} stage sample(s) ({self.missed_samples} since "
+                               "start-up): realtime, the controller fell behind",
+                               throttle_duration_sec=5.0)
+        run = self.run
+        if run is not None:
+            run.hold(n)
+            if run.done:
+                self._finish_run("")
 
     def _hold_reference(self, x: float) -> float:
         if self.reference_m is None:
@@ -313,8 +342,10 @@ class ControllerNode(Node):
         rec = run.to_record(SAMPLE_PERIOD_S)
         res.success, res.done, res.fault = True, True, rec.fault
         res.samples_done = rec.t_s.size
-        res.message = f"run {req.run_id}: {rec.t_s.size} samples"
+        res.message = f"run {req.run_id}: {rec.t_s.size} samples" + (
+            f", {rec.missed_samples} of them missed (held)" if rec.missed_samples else "")
         res.start_index = run.start_index
+        res.missed_samples = rec.missed_samples
         res.time_s, res.position_m = rec.t_s.tolist(), rec.laser_m.tolist()
         res.reference_m, res.command_a = rec.reference_m.tolist(), rec.command_a.tolist()
         res.current_a = rec.current_a.tolist()

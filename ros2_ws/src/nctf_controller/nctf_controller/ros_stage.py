@@ -82,6 +82,9 @@ class RosStage:
         self._last_index = 0
         self._ids = itertools.count()
         self.group = ""  # the experiment the runs belong to, set by the tuner
+        # samples of the runs so far, and how many of them the controller missed
+        # (realtime); the tuner zeroes both when an experiment starts
+        self.samples_run = self.missed_samples = 0
 
     def _call(self, client, request, timeout_s: float | None = None):
         timeout_s = self.timeout_s if timeout_s is None else timeout_s
@@ -168,8 +171,14 @@ class RosStage:
             reference_m=np.asarray(res.reference_m), command_a=np.asarray(res.command_a),
             current_a=np.asarray(res.current_a), saturated=np.asarray(res.saturated, bool),
             frozen=np.asarray(res.frozen, bool), fault=res.fault,
-            start_index=int(res.start_index),
+            start_index=int(res.start_index), missed_samples=int(res.missed_samples),
         )
+        self.samples_run += rec.t_s.size
+        self.missed_samples += rec.missed_samples
+        if rec.missed_samples:
+            self.node.get_logger().warn(
+                f"run {run_id}: the controller missed {rec.missed_samples} of {ref.size} "
+                "samples (realtime; held in the trace): use lockstep for exact numbers")
         if rec.t_s.size != ref.size:
             raise StageError(f"run {run_id} ended after {rec.t_s.size} of {ref.size} samples: "
                              f"{rec.fault or 'stage restarted'}")

@@ -55,6 +55,7 @@ class Run:
         self.start_index = start_index
         self.i = 0
         self.fault = ""
+        self.missed = 0
         n = spec.n_samples
         self._cols = np.zeros((5, n))  # laser, reference, command, current, unused
         self._sat = np.zeros(n, dtype=bool)
@@ -80,11 +81,24 @@ class Run:
             self.fault = fault
         self.i = i + 1
 
+    def hold(self, n: int) -> None:
+        """``n`` samples missed (realtime): repeat the last entry for each, so that
+        offsets stay sample indexes (the reference schedule and the time axis)."""
+        i = self.i
+        n = min(n, self.spec.n_samples - i)
+        if n <= 0 or i == 0:
+            return
+        self._cols[:, i:i + n] = self._cols[:, i - 1:i]
+        self._sat[i:i + n] = self._sat[i - 1]
+        self._frozen[i:i + n] = self._frozen[i - 1]
+        self.i = i + n
+        self.missed += n
+
     def to_record(self, sample_period_s: float) -> RunRecord:
         n = self.i
         c = self._cols[:, :n]
         return RunRecord(
             t_s=np.arange(n) * sample_period_s, laser_m=c[0].copy(), reference_m=c[1].copy(),
             command_a=c[2].copy(), current_a=c[3].copy(), saturated=self._sat[:n].copy(),
-            frozen=self._frozen[:n].copy(), fault=self.fault,
+            frozen=self._frozen[:n].copy(), fault=self.fault, missed_samples=self.missed,
         )

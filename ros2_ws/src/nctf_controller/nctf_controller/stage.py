@@ -46,6 +46,9 @@ class RunRecord:
     fault: str = ""
     start_index: int = 0
     """Stage sample index of the run's first sample (0 in-process)."""
+    missed_samples: int = 0
+    """Samples the controller never got (realtime only); their entries hold the last
+    received sample's values (a zero-order hold, as the stage held the command)."""
 
     @property
     def error_m(self) -> np.ndarray:

@@ -128,13 +128,15 @@ class TunerNode(Node):
             try:
                 bag = self._record_start(name)
                 self.stage.group = name
+                self.stage.missed_samples = self.stage.samples_run = 0
                 self.stage.mark_group(name, "start", {}, True)
                 self._progress(name, "started", 0.0)
                 result = fn(req, res)
                 self.stage.mark_group(name, "stop", result, True)
                 res.success = True
                 res.message = (f"{name} done in {time.monotonic() - t0:.1f} s"
-                               + (f"; {res.message}" if res.message else ""))
+                               + (f"; {res.message}" if res.message else "")
+                               + self._missed_note())
                 if hasattr(res, "result_file"):
                     res.result_file = self._save(name, result, getattr(req, "output_dir", ""))
                 self.get_logger().info(f"{res.message}\n{to_yaml(result)}")
@@ -152,6 +154,14 @@ class TunerNode(Node):
             return res
 
         return handler
+
+    def _missed_note(self) -> str:
+        """Realtime: how much of the experiment's traces the controller never got."""
+        s = self.stage
+        if not s.missed_samples:
+            return ""
+        return (f"; realtime: the controller missed {s.missed_samples} of {s.samples_run} "
+                "samples (held in the traces), so these numbers are rough: use lockstep")
 
     def _save(self, name: str, result: dict, output_dir: str = "") -> str:
         out = Path(output_dir or self.get_parameter("results_dir").value)

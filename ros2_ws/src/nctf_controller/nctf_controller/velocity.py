@@ -43,11 +43,13 @@ class BackwardDifference:
         self._x_prev = float(x0)
         self.v = 0.0
 
-    def update(self, x_m: float) -> float:
-        """Return the velocity (m/s) after the new position sample ``x_m`` (m)."""
+    def update(self, x_m: float, periods: int = 1) -> float:
+        """Return the velocity (m/s) after the new position sample ``x_m`` (m), taken
+        ``periods`` sample periods after the last one (more than 1 when samples were
+        missed: realtime)."""
         xp = self._x_prev
         self._x_prev = x_m
-        self.v = 0.0 if xp is None else (x_m - xp) * self._inv_t
+        self.v = 0.0 if xp is None else (x_m - xp) * self._inv_t / periods
         return self.v
 
     def quantisation_step(self, resolution_m: float = 1.24e-9) -> float:

@@ -1,0 +1,48 @@
+"""A tuner experiment in realtime mode: it completes, and says how much the controller
+missed (a Python controller on a shared machine does not keep up with 5 kHz of wall
+time). Before, the first missed sample ended the run as "stage reset mid-run".
+
+The open-loop run's K (Eq. 2) depends on the final displacement, which missed samples
+(held for at most a few ms, on a table that comes to rest over ~1 s) hardly change, but
+the applied pulse does vary: a late command leaves the last current on for a sample.
+Measured on this machine K came out within 4% of lockstep's in seven runs; the test
+allows 15%. alpha, from the sub-micrometre circling, is not checked: held samples there
+make it meaningless in realtime (1.8 to 500 1/s), which is why the message says so.
+"""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+from ballscrew_sim.plant import BallscrewPlant
+from graph_helpers import Graph
+from nctf_bringup.client import GraphClient
+from nctf_controller import experiments as ex
+from nctf_controller.stage import InProcessStage
+from nctf_msgs.srv import RunOpenLoop
+
+pytestmark = pytest.mark.slow
+
+UR_A, TR_S, RECORD_S = 6.0, 0.2, 1.5
+
+
+def test_open_loop_experiment_in_realtime_completes_and_reports_missed_samples():
+    lockstep = ex.open_loop_experiment(InProcessStage(BallscrewPlant()), UR_A, TR_S, RECORD_S)
+    with Graph("auto", nodes=("sim", "controller", "tuner"), time_mode="realtime") as g:
+        client = GraphClient(g.domain)
+        try:
+            res = client.call(RunOpenLoop, "tuner/run_open_loop", RunOpenLoop.Request(
+                current_a=UR_A, duration_s=TR_S, record_s=RECORD_S), 120)
+        finally:
+            client.close()
+        assert all(g.alive().values())
+    assert res.success, res.message
+    assert res.k_m_per_a_s == pytest.approx(lockstep.K, rel=0.15)
+    n = round(RECORD_S / 2e-4)
+    missed = re.search(r"the controller missed (\d+) of (\d+) samples", res.message)
+    if missed:  # none missed is possible on a fast machine: then no note
+        assert int(missed[2]) == n and 0 < int(missed[1]) < n, res.message
+        assert "use lockstep" in res.message
+    print(f"realtime K {res.k_m_per_a_s * 1e3:.2f} mm/(A s) against lockstep "
+          f"{lockstep.K * 1e3:.2f}; {res.message}")
