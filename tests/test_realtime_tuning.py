@@ -30,19 +30,34 @@ UR_A, TR_S, RECORD_S = 6.0, 0.2, 1.5
 def test_open_loop_experiment_in_realtime_completes_and_reports_missed_samples():
     lockstep = ex.open_loop_experiment(InProcessStage(BallscrewPlant()), UR_A, TR_S, RECORD_S)
     with Graph("auto", nodes=("sim", "controller", "tuner"), time_mode="realtime") as g:
+        log = g.run_dir / "tuner.log"
+
+        def reported() -> str:
+            """The experiment's final message from the tuner's log (its progress line)."""
+            got = re.findall(r"\[run_open_loop 100%\] (.*)", log.read_text(errors="replace"))
+            return got[-1] if got else ""
+
         client = GraphClient(g.domain)
         try:
+            # A reply can be lost on a loaded machine (docs/faults.md, seen here once in
+            # five runs beside two CPU burners, the tuner done in 2.2 s): then the
+            # tuner's own final message, from its log, is what it answered.
             res = client.call(RunOpenLoop, "tuner/run_open_loop", RunOpenLoop.Request(
-                current_a=UR_A, duration_s=TR_S, record_s=RECORD_S), 120)
+                current_a=UR_A, duration_s=TR_S, record_s=RECORD_S), 120,
+                poll=lambda: bool(reported()))
         finally:
             client.close()
         assert all(g.alive().values())
-    assert res.success, res.message
-    assert res.k_m_per_a_s == pytest.approx(lockstep.K, rel=0.15)
+        message = res.message if res is not None else reported()
+    assert message.startswith("run_open_loop done in"), message
+    k = float(re.search(r"K ([\d.]+) mm/\(A s\)", message)[1]) * 1e-3
+    if res is not None:
+        assert res.success and res.k_m_per_a_s == pytest.approx(k, abs=1e-5)
+    assert k == pytest.approx(lockstep.K, rel=0.15)
     n = round(RECORD_S / 2e-4)
-    missed = re.search(r"the controller missed (\d+) of (\d+) samples", res.message)
+    missed = re.search(r"the controller missed (\d+) of (\d+) samples", message)
     if missed:  # none missed is possible on a fast machine: then no note
-        assert int(missed[2]) == n and 0 < int(missed[1]) < n, res.message
-        assert "use lockstep" in res.message
-    print(f"realtime K {res.k_m_per_a_s * 1e3:.2f} mm/(A s) against lockstep "
-          f"{lockstep.K * 1e3:.2f}; {res.message}")
+        assert int(missed[2]) == n and 0 < int(missed[1]) < n, message
+        assert "use lockstep" in message
+    print(f"realtime K {k * 1e3:.2f} mm/(A s) against lockstep {lockstep.K * 1e3:.2f}; "
+          f"{message}" + (" (reply lost: from the tuner's log)" if res is None else ""))
