@@ -85,6 +85,7 @@ def test_realtime_gap_is_held_and_counted_in_the_run():
     assert res.done and res.fault == "" and res.missed_samples == 3, res.message
     x = [round((p - 5e-3) * 1e6, 6) for p in res.position_m]
     assert x == [1, 2, 2, 2, 2, 6, 7]  # held over the missed samples, then on time
+    assert list(res.command_a) == [1.0] * 7  # the stage held the 1 A command meanwhile
     assert res.time_s[-1] == pytest.approx(6 * 2e-4)
     assert "3 of them missed" in res.message
 
@@ -99,3 +100,20 @@ def test_gap_in_lockstep_and_jump_in_realtime_are_stage_resets():
     with in_process_node(ControllerNode, mode_args("realtime")) as node:
         res = _open_loop_run(node, feed, 7)
     assert res.done and "stage reset mid-run" in res.fault, res.fault
+
+
+def test_held_samples_keep_the_reference_schedule_and_stop_at_the_run_end():
+    from nctf_controller.runs import Run, RunSpec
+    from nctf_controller.stage import ControlSetup
+
+    spec = RunSpec("r", ControlSetup("nctf"), [0, 3], [0.0, 1e-6], n_samples=6).validate()
+    run = Run(spec, start_index=100)
+    run.hold(2)  # nothing recorded yet: nothing to hold
+    assert run.i == 0 and run.missed == 0
+    run.record(5e-3, run.reference(), 0.5, 0.4, False, False, "")
+    run.hold(3)  # offsets 1, 2, 3: the step to 1 um at offset 3 is kept
+    run.hold(9)  # only 2 samples are left in the run
+    rec = run.to_record(2e-4)
+    assert run.done and rec.missed_samples == 5
+    assert rec.reference_m.tolist() == [0.0, 0.0, 0.0, 1e-6, 1e-6, 1e-6]
+    assert rec.command_a.tolist() == [0.5] * 6 and rec.laser_m.tolist() == [5e-3] * 6

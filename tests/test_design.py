@@ -234,10 +234,15 @@ def test_jury_refuses_zero_leading_coefficient():
         jury_stable([0.0, 1.0, 0.5])
 
 
+# Roots at least 0.05 from the unit circle: the float coefficients of a polynomial with
+# a k-fold root move that root by up to about (eps * coefficient size)^(1/k), for the
+# 8-fold roots this strategy can draw (4 pairs at angle 0) about (2e-16 * 1750)^(1/8) =
+# 0.03. With a 1e-3 margin hypothesis found (z - 0.99609375)^6: in floats neither test
+# can decide it (np.roots puts its largest root at 0.9995, Jury's table said unstable).
 @settings(max_examples=300)
 @given(
     st.lists(
-        st.floats(min_value=0.0, max_value=1.5).filter(lambda m: abs(m - 1.0) > 1e-3),
+        st.floats(min_value=0.0, max_value=1.5).filter(lambda m: abs(m - 1.0) > 0.05),
         min_size=1,
         max_size=4,
     ),

@@ -65,9 +65,11 @@ class Run:
     def done(self) -> bool:
         return self.i >= self.spec.n_samples
 
-    def reference(self) -> float:
-        """Reference for the present offset (zero-order hold between change points)."""
-        j = bisect.bisect_right(self.spec.reference_index, self.i) - 1
+    def reference(self, offset: int | None = None) -> float:
+        """Reference at `offset` (default: the present one); zero-order hold between
+        change points."""
+        j = bisect.bisect_right(self.spec.reference_index,
+                                self.i if offset is None else offset) - 1
         return self.spec.reference_m[j]
 
     def record(self, laser_m: float, ref_m: float, command_a: float, current_a: float,
@@ -82,13 +84,15 @@ class Run:
         self.i = i + 1
 
     def hold(self, n: int) -> None:
-        """``n`` samples missed (realtime): repeat the last entry for each, so that
-        offsets stay sample indexes (the reference schedule and the time axis)."""
+        """``n`` samples missed (realtime): repeat the last entry for each (the stage
+        held the last command), the reference as scheduled, so that offsets stay sample
+        indexes (the reference schedule and the time axis)."""
         i = self.i
         n = min(n, self.spec.n_samples - i)
         if n <= 0 or i == 0:
             return
         self._cols[:, i:i + n] = self._cols[:, i - 1:i]
+        self._cols[1, i:i + n] = [self.reference(j) for j in range(i, i + n)]
         self._sat[i:i + n] = self._sat[i - 1]
         self._frozen[i:i + n] = self._frozen[i - 1]
         self.i = i + n
