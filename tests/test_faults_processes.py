@@ -113,7 +113,15 @@ def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_re
             assert max(s[1] for s in moving) - min(s[1] for s in moving) < 20e-9, \
                 "the table still moves 0.9 s after the watchdog"
             assert 10e-3 < end[1] < 50e-3
-            assert timing.next().watchdog_trips >= 1
+
+            def tripped() -> bool:
+                # the trip counted on stage/timing; the state watch is spun meanwhile (a
+                # fresh clone once got no report in 30 s from timing.next(), which leaves
+                # this 5 kHz reliable reader unread for that long)
+                timing.client.executor.spin_once(timeout_sec=0)
+                return bool(timing.got) and timing.got[-1].watchdog_trips >= 1
+
+            watch.spin_until(tripped, 60, "stage/timing counting the watchdog trip")
             print(f"last command (answering sample {last_cmd}) taken at tick {taken}; 0 A "
                   f"applied from sample {zero} ({zero - taken} samples later); table at rest "
                   f"at {end[1] * 1e3:.3f} mm; "
