@@ -66,6 +66,12 @@ class TimingWatch:
             self.client.executor.spin_once(timeout_sec=0.05)
         return self.got[-1]
 
+    def latest(self) -> TimingStats | None:
+        """The newest report received so far, after taking what waits (no blocking): for
+        conditions checked while another subscription is spun."""
+        self.client.executor.spin_once(timeout_sec=0)
+        return self.got[-1] if self.got else None
+
 
 def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_resumes():
     with Graph("auto", nodes=("sim", "controller"), time_mode="realtime",
@@ -114,14 +120,12 @@ def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_re
                 "the table still moves 0.9 s after the watchdog"
             assert 10e-3 < end[1] < 50e-3
 
-            def tripped() -> bool:
-                # the trip counted on stage/timing; the state watch is spun meanwhile (a
-                # fresh clone once got no report in 30 s from timing.next(), which leaves
-                # this 5 kHz reliable reader unread for that long)
-                timing.client.executor.spin_once(timeout_sec=0)
-                return bool(timing.got) and timing.got[-1].watchdog_trips >= 1
-
-            watch.spin_until(tripped, 60, "stage/timing counting the watchdog trip")
+            # the trip counted on stage/timing; the state watch is spun meanwhile (a fresh
+            # clone once got no report in 30 s from timing.next(), which leaves this 5 kHz
+            # reliable reader unread for that long)
+            watch.spin_until(lambda: (r := timing.latest()) is not None
+                             and r.watchdog_trips >= 1, 60,
+                             "stage/timing counting the watchdog trip")
             print(f"last command (answering sample {last_cmd}) taken at tick {taken}; 0 A "
                   f"applied from sample {zero} ({zero - taken} samples later); table at rest "
                   f"at {end[1] * 1e3:.3f} mm; "
@@ -135,8 +139,7 @@ def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_re
                 # the simulator's word first: samples that got their command on time, or
                 # late commands, since the restart (the dead controller gave neither);
                 # then this client's own view, which may lag on a loaded machine
-                timing.client.executor.spin_once(timeout_sec=0)
-                now = timing.got[-1]
+                now = timing.latest()
                 answered = (now.samples - before.samples) - (
                     now.missing_commands - before.missing_commands) + (
                     now.late_commands - before.late_commands)
