@@ -102,6 +102,49 @@ def test_replay_reproduces_the_recorded_stage_state_stream(recorded, graph_env, 
     assert replayed == original
 
 
+def test_start_keeps_the_message_that_showed_a_stream_flowing(graph_env, tmp_path):
+    # A publisher that is in the graph but sends its first message only while the start
+    # waits for it (a replay, a stage started with the recorder): that first message is
+    # the one the wait takes to see the stream flowing, and it must be in the bag, the
+    # stream unbroken after it (a dropped one cost a replay its first of 25000).
+    import time
+
+    from nctf_bringup.client import GraphClient
+    from nctf_msgs.msg import StageState
+    from nctf_msgs.srv import StartRecording, StopRecording
+
+    client = GraphClient(int(graph_env["ROS_DOMAIN_ID"]))
+    try:
+        with RosProcess([str(LIB / "recorder_node")], graph_env, tmp_path / "recorder.log",
+                        deadline_s=100) as rec:
+            state = client.node.create_publisher(StageState, "stage/state", 1000)
+            end = time.monotonic() + 30
+            while state.get_subscription_count() < 1 and time.monotonic() < end:
+                client.executor.spin_once(timeout_sec=0.05)
+            assert state.get_subscription_count() == 1, rec.output()
+            sent: list[int] = []
+            first_at = time.monotonic() + 1.0  # after the start request has gone out
+
+            def send() -> None:
+                if time.monotonic() >= first_at and len(sent) < 50:
+                    state.publish(StageState(sample_index=len(sent)))
+                    sent.append(len(sent))
+
+            client.node.create_timer(0.01, send)
+            res = client.call(StartRecording, "recorder/start",
+                              StartRecording.Request(bag_path=str(tmp_path / "bag")), 60)
+            assert res.success and "waited" in res.message, res.message
+            end = time.monotonic() + 30
+            while len(sent) < 50 and time.monotonic() < end:
+                client.executor.spin_once(timeout_sec=0.05)
+            assert client.call(StopRecording, "recorder/stop", StopRecording.Request(),
+                               60).success
+    finally:
+        client.close()
+    bag = BagReader(tmp_path / "bag")
+    assert [bag.decode(m).sample_index for m in bag.messages(["/stage/state"])] == sent
+
+
 def test_start_waits_for_every_publisher_and_names_the_ones_not_sending(graph_env, tmp_path):
     # Three publishers in the graph: /stage/state sending every 10 ms (it must count as
     # reaching the recorder), a silent /stage/truth (a per-sample stream with nothing

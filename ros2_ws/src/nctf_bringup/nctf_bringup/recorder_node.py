@@ -128,7 +128,8 @@ class RecorderNode(Node):
                 self._specs[t] = TopicSpec(found[0])
                 self._subscribe(t)
         t0 = time.monotonic()
-        late = self._wait_receiving(names, float(self.get_parameter("match_timeout_s").value))
+        late, taken = self._wait_receiving(
+            names, float(self.get_parameter("match_timeout_s").value))
         waited_s = time.monotonic() - t0
         if not bag_path:
             stamp = time.strftime("%Y%m%d_%H%M%S")
@@ -141,6 +142,8 @@ class RecorderNode(Node):
                                        chunk_size=int(self.get_parameter("chunk_size").value))
         except (WriterError, OSError) as exc:
             return False, f"cannot open {bag_path}: {exc}", bag_path
+        for topic, data in taken:
+            self.recording.receive(topic, data)
         text = f"recording {len(names)} topics to {bag_path}"
         if waited_s > 0.05:
             text += f" (waited {waited_s:.2f} s for every publisher to reach it)"
@@ -162,28 +165,35 @@ class RecorderNode(Node):
                 late.append(f"{t} (no message yet)")
         return late
 
-    def _wait_receiving(self, topics: list[str], timeout_s: float) -> list[str]:
+    def _wait_receiving(self, topics: list[str], timeout_s: float
+                        ) -> tuple[list[str], list[tuple[str, bytes]]]:
         """Wait until every publisher the graph lists is sending to this recorder;
-        returns what is still late.
+        returns what is still late and the messages taken meanwhile, to be written first.
 
         The subscription matching a writer is only half of it: the writer must match the
         subscription too before it sends, and under load that half came seconds later
         (a bag lacked the first 5865 of 7500 /stage/state samples of a run). So a
         per-sample stream counts only once a message of it has arrived: one is taken
-        here (and dropped: it was published before the start), which needs no executor.
+        here, which needs no executor. It is kept, not dropped: it can be the first
+        message a publisher sends (a replay that appeared while the recorder started
+        lost its first of 25000 messages when this one was dropped); the messages
+        after it stay queued in the subscription (KEEP_ALL), so the stream is unbroken.
         """
         flowing: set[str] = set()
+        taken: list[tuple[str, bytes]] = []
         end = time.monotonic() + timeout_s
         while True:
             for t in topics:
                 if self._specs[t].stream and t not in flowing:
                     sub = self._subs[t]
                     with sub.handle:
-                        if sub.handle.take_message(sub.msg_type, True) is not None:
-                            flowing.add(t)
+                        got = sub.handle.take_message(sub.msg_type, True)
+                    if got is not None:
+                        flowing.add(t)
+                        taken.append((t, got[0]))
             late = self._not_receiving(topics, flowing)
             if not late or time.monotonic() > end:
-                return late
+                return late, taken
             time.sleep(0.01)
 
     def _on_start(self, request: StartRecording.Request, response: StartRecording.Response
