@@ -166,20 +166,32 @@ class Client:
                         GetParameters.Request(names=names), 10.0)
         return {n: parameter_value_to_python(v) for n, v in zip(names, res.values, strict=True)}
 
-    def first_messages(self, topics: dict[str, type], timeout_s: float) -> dict:
-        """The first message on each topic within one deadline (best effort QoS: a
-        listener must not slow the 5 kHz lockstep loop)."""
+    def first_messages(self, topics: dict[str, type], listen_s: float, match_s: float
+                       ) -> dict:
+        """The first message on each topic (best effort QoS: a listener must not slow the
+        5 kHz lockstep loop). Each topic gets listen_s from the moment its subscription
+        has matched a publisher, which may take up to match_s: a new participant was
+        seen to take seconds to match on a loaded machine, and a fixed 3 s from the
+        start reported a running graph as silent."""
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         got: dict[str, object] = {}
-        subs = [self.node.create_subscription(
-            t, name, lambda m, n=name: got.setdefault(n, m), qos) for name, t in topics.items()]
-        deadline = time.monotonic() + timeout_s
-        while len(got) < len(topics) and time.monotonic() < deadline:
+        subs = {name: self.node.create_subscription(
+            t, name, lambda m, n=name: got.setdefault(n, m), qos) for name, t in topics.items()}
+        start = time.monotonic()
+        matched_at: dict[str, float] = {}
+        while True:
+            now = time.monotonic()
+            for name, sub in subs.items():
+                if name not in matched_at and sub.get_publisher_count() > 0:
+                    matched_at[name] = now
+            if all(n in got or (now > matched_at[n] + listen_s if n in matched_at
+                                else now > start + match_s) for n in topics):
+                break
             self.spin(0.05)
-        for s in subs:
-            self.node.destroy_subscription(s)
+        for sub in subs.values():
+            self.node.destroy_subscription(sub)
         return got
 
     def graph_nodes(self, want: list[str], timeout_s: float) -> set[str]:
@@ -208,7 +220,7 @@ def cmd_status(c: Client, args: argparse.Namespace) -> int:
               "(start it with ./scripts/graph.py up)", file=sys.stderr)
         return 2
     msgs = c.first_messages({"/stage/state": StageState, "/controller/state": ControllerState,
-                             "/stage/timing": TimingStats}, args.listen)
+                             "/stage/timing": TimingStats}, args.listen, args.wait)
     st = msgs.get("/stage/state")
     out["stage"] = "no /stage/state message (held, or lockstep waiting for a command?)" \
         if st is None else {
@@ -403,7 +415,8 @@ def parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("status", help="nodes up, stage position, controller mode, timing")
     s.add_argument("--listen", type=float, default=3.0,
-                   help="how long to wait for one message of each topic (s)")
+                   help="how long to wait for one message of each topic once it is "
+                        "matched (s; matching may take up to --wait)")
     s = sub.add_parser("reset", help="stage/reset: the table at rest at a position")
     s.add_argument("--position-mm", type=float, required=True)
     s.add_argument("--hold", action="store_true", help="lockstep: wait for `release`")

@@ -145,6 +145,63 @@ def test_start_keeps_the_message_that_showed_a_stream_flowing(graph_env, tmp_pat
     assert [bag.decode(m).sample_index for m in bag.messages(["/stage/state"])] == sent
 
 
+def test_a_repeated_start_naming_the_open_bag_succeeds_and_others_are_refused(
+        graph_env, tmp_path):
+    # A client whose start reply was lost asks again with the same bag_path: it must get
+    # success and the same bag, the recording going on untouched (one bag, every message
+    # from its start to the stop in it); a start naming another bag, or none, while
+    # recording is still refused, and the recorder goes on serving.
+    import time
+
+    from nctf_bringup.client import GraphClient
+    from nctf_msgs.msg import StageState
+    from nctf_msgs.srv import StartRecording, StopRecording
+
+    bag_a, bag_b = tmp_path / "a", tmp_path / "b"
+    client = GraphClient(int(graph_env["ROS_DOMAIN_ID"]))
+    try:
+        with RosProcess([str(LIB / "recorder_node")], graph_env, tmp_path / "recorder.log",
+                        deadline_s=100) as rec:
+            state = client.node.create_publisher(StageState, "stage/state", 1000)
+            sent: list[int] = []
+
+            def send() -> None:
+                state.publish(StageState(sample_index=len(sent)))
+                sent.append(len(sent))
+
+            end = time.monotonic() + 30
+            while state.get_subscription_count() < 1 and time.monotonic() < end:
+                client.executor.spin_once(timeout_sec=0.05)
+            assert state.get_subscription_count() == 1, rec.output()
+            timer = client.node.create_timer(0.01, send)  # sending, so the start can see it
+
+            def start(path) -> StartRecording.Response:
+                return client.call(StartRecording, "recorder/start",
+                                   StartRecording.Request(bag_path=str(path)), 60)
+
+            first = start(bag_a)
+            assert first.success and first.bag_path == str(bag_a), first.message
+            again = start(bag_a)
+            assert again.success and again.bag_path == str(bag_a), again.message
+            assert "already" in again.message, again.message
+            other = start(bag_b)
+            assert not other.success and str(bag_a) in other.message, other.message
+            unnamed = start("")
+            assert not unnamed.success and str(bag_a) in unnamed.message, unnamed.message
+            end = time.monotonic() + 1.0
+            while time.monotonic() < end:
+                client.executor.spin_once(timeout_sec=0.02)
+            timer.cancel()  # no more sends: the stop drains the rest
+            stop = client.call(StopRecording, "recorder/stop", StopRecording.Request(), 60)
+            assert stop.success and stop.bag_path == str(bag_a), stop.message
+    finally:
+        client.close()
+    assert not bag_b.exists()
+    bag = BagReader(bag_a)
+    got = [bag.decode(m).sample_index for m in bag.messages(["/stage/state"])]
+    assert len(got) > 50 and got == list(range(got[0], sent[-1] + 1)), (got[:3], sent[-1])
+
+
 def test_start_waits_for_every_publisher_and_names_the_ones_not_sending(graph_env, tmp_path):
     # Three publishers in the graph: /stage/state sending every 10 ms (it must count as
     # reaching the recorder), a silent /stage/truth (a per-sample stream with nothing

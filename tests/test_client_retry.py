@@ -132,3 +132,14 @@ def test_the_tuners_stage_asks_the_same_services_again_from_its_own_node(lossy_s
 ])
 def test_idempotent_names_match_under_a_namespace_and_only_whole_names(name, retried):
     assert is_idempotent(name) is retried
+
+
+@pytest.mark.parametrize(("name", "bag_path", "retried"), [
+    ("recorder/start", "/tmp/bags/run1", True), ("/ns/recorder/start", "/tmp/b", True),
+    ("recorder/start", "", False),  # a repeat would open a second, auto-named bag
+    ("recorder/stop", "/tmp/b", False),
+])
+def test_a_recorder_start_is_retried_only_when_it_names_its_bag(name, bag_path, retried):
+    from nctf_msgs.srv import StartRecording
+
+    assert is_idempotent(name, StartRecording.Request(bag_path=bag_path)) is retried

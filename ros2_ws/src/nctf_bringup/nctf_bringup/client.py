@@ -41,7 +41,7 @@ class GraphClient:
         failed was that participant's path from the server (not traced inside Fast DDS).
         """
         deadline = time.monotonic() + timeout_s
-        retry = is_idempotent(name)
+        retry = is_idempotent(name, request)
         first = self.node.create_client(srv_type, name)
         spare: GraphClient | None = None
         done_at = None

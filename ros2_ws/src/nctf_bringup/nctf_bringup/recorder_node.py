@@ -115,10 +115,16 @@ class RecorderNode(Node):
 
     # -- start / stop --------------------------------------------------------------------
     def start(self, bag_path: str, topics: list[str]) -> tuple[bool, str, str]:
-        """Open a bag; returns (success, message, bag_path)."""
+        """Open a bag; returns (success, message, bag_path).
+
+        A start naming the bag that is open is answered as the first one was (success),
+        so a client whose reply was lost can ask again (nctf_controller.services); a
+        start without a name, or naming another bag, while recording is refused."""
         if self.recording is not None:
-            return False, f"already recording to {self.recording.path}", str(
-                self.recording.path)
+            open_path = str(self.recording.path)
+            if bag_path and Path(bag_path).resolve() == Path(open_path).resolve():
+                return True, f"recording to {open_path} (already: a repeated start)", open_path
+            return False, f"already recording to {open_path}", open_path
         names = list(topics) or list(DEFAULT_TOPICS)
         for t in names:
             if t not in self._specs:
@@ -200,6 +206,11 @@ class RecorderNode(Node):
                   ) -> StartRecording.Response:
         response.success, response.message, response.bag_path = self.start(
             request.bag_path, list(request.topics))
+        text = f"recorder/start: {response.message}"
+        if response.success:  # two call sites: rclpy fixes a site's severity at first use
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warning(text)
         return response
 
     def _on_stop(self, _request: StopRecording.Request, response: StopRecording.Response

@@ -94,7 +94,7 @@ class RosStage:
         if not client.wait_for_service(timeout_sec=timeout_s):
             raise StageError(f"service {name} is not available within "
                              f"{timeout_s} s: {who} not up (stopped or restarting?)")
-        attempts = 3 if is_idempotent(name) else 1
+        attempts = 3 if is_idempotent(name, request) else 1
         for attempt in range(attempts):
             done = threading.Event()
             future = client.call_async(request)

@@ -4,8 +4,9 @@ the scripts' GraphClient both retry from.
 A DDS service response is sometimes lost on a saturated 2-core machine (the server logged
 the request, the client never saw the reply); a call to one of these is sent again rather
 than left to hang, because a second request has the same effect as the first.
-Experiments (tuner/*) and the recorder's start/stop are not in the list: doing them twice
-is not doing them once.
+Experiments (tuner/*) and the recorder's stop are not in the list: doing them twice is not
+doing them once. The recorder's start is, when it names its bag: a repeat naming the open
+bag is answered success (a start without a name would open a second, auto-named bag).
 """
 
 from __future__ import annotations
@@ -16,9 +17,18 @@ IDEMPOTENT_SERVICES = frozenset({
     "stage/reset", "stage/release", "stage/set_friction",
     "stage/run_until",  # to an absolute sample index
 })
+IDEMPOTENT_WHEN_NAMED = {"recorder/start": "bag_path"}
+"""Services idempotent when the request's field (here the bag) is not empty."""
 
 
-def is_idempotent(service_name: str) -> bool:
-    """True for a service in IDEMPOTENT_SERVICES, under any namespace ("/ns/stage/reset")."""
+def is_idempotent(service_name: str, request: object = None) -> bool:
+    """True for a service in IDEMPOTENT_SERVICES, under any namespace ("/ns/stage/reset"),
+    or in IDEMPOTENT_WHEN_NAMED with that field of ``request`` set."""
     name = service_name.strip("/")
-    return any(name == s or name.endswith("/" + s) for s in IDEMPOTENT_SERVICES)
+
+    def named(s: str) -> bool:
+        return name == s or name.endswith("/" + s)
+
+    return any(named(s) for s in IDEMPOTENT_SERVICES) or any(
+        named(s) and bool(getattr(request, field, "")) for s, field in
+        IDEMPOTENT_WHEN_NAMED.items())

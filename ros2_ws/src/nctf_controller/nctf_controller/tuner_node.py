@@ -184,7 +184,9 @@ class TunerNode(Node):
             return ""
         stamp = time.strftime("%Y%m%d-%H%M%S")
         path = Path(self.get_parameter("bag_dir").value) / f"{stamp}-{name}"
-        res = self.stage._call(self._rec_start, StartRecording.Request(bag_path=str(path)))
+        # a start waits up to the recorder's match_timeout_s (10 s) for the publishers
+        res = self.stage._call(self._rec_start, StartRecording.Request(bag_path=str(path)),
+                               30.0)
         return res.bag_path
 
     def _record_stop(self, bag: str) -> None:
