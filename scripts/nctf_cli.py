@@ -225,6 +225,7 @@ def cmd_status(c: Client, args: argparse.Namespace) -> int:
     out["stage"] = "no /stage/state message (held, or lockstep waiting for a command?)" \
         if st is None else {
             "position_mm": round(st.position_m * 1e3, 9), "sample_index": st.sample_index,
+            "reset_count": st.reset_count,
             "current_a": st.current_a, "amplifier_saturated": st.amplifier_saturated,
             "fault": st.fault or "none"}
     cs = msgs.get("/controller/state")

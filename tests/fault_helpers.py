@@ -137,7 +137,7 @@ class StateWatch:
         self.commands: list[int] = []
 
         def on_state(data: bytes) -> None:
-            _, _, k, x, cur, sat, fault = cdr_state(data)
+            _, _, k, x, cur, sat, fault, _resets = cdr_state(data)
             self.states.append((k, x, cur, sat, fault))
 
         def on_cmd(data: bytes) -> None:

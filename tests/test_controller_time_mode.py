@@ -1,7 +1,7 @@
 """The controller follows the simulator's time mode: in lockstep its stage/state
-subscription is reliable and a gap in sample indexes is a stage reset; in realtime it
-is best effort (docs/faults.md: a restarted reliable reader was sent seconds of old
-samples) and a gap is samples it missed, held in a run's trace and counted.
+subscription is reliable, in realtime best effort (docs/faults.md: a restarted reliable
+reader was sent seconds of old samples). A gap in sample indexes is samples it missed,
+held in a run's trace and counted; a new StageState reset_count is a stage reset.
 
 The nodes are built in-process and fed by calling their callbacks; the graph launcher's
 command line is checked without starting anything.
@@ -66,21 +66,23 @@ def test_graph_tells_the_controller_the_time_mode(mode):
     assert told == ([] if mode is None else [f"time_mode:={mode}"]), cmd
 
 
-def _open_loop_run(node: ControllerNode, feed: list[tuple[int, float]], n: int):
-    """Arm an n-sample 1 A open-loop run at sample 1 and feed (index, position) samples."""
+def _open_loop_run(node: ControllerNode, feed: list[tuple], n: int):
+    """Arm an n-sample 1 A open-loop run at sample 1 and feed (index, position[, reset
+    count]) samples."""
     req = StartRun.Request(run_id="r", mode="open_loop", current_a=1.0,
                            current_duration_s=1.0, reference_index=[0],
                            reference_m=[0.0], n_samples=n, start_index=1)
     assert node._on_start_run(req, StartRun.Response()).success
-    for k, x in feed:
-        node._on_state(cdr_state(0, 0, k, x, 0, 0.0, False, False, ""))
+    for k, x, *resets in feed:
+        node._on_state(cdr_state(0, 0, k, x, 0, 0.0, False, False, "", *resets))
     return node._on_get_run(GetRun.Request(run_id="r"), GetRun.Response())
 
 
-def test_realtime_gap_is_held_and_counted_in_the_run():
+@pytest.mark.parametrize("mode", ["realtime", "lockstep"])
+def test_gap_without_a_reset_is_held_and_counted_in_the_run(mode):
     # samples 1, 2, then 6 (3, 4, 5 missed), 7: the table moves 1 um per sample
     feed = [(k, 5e-3 + k * 1e-6) for k in (0, 1, 2, 6, 7)]
-    with in_process_node(ControllerNode, mode_args("realtime")) as node:
+    with in_process_node(ControllerNode, mode_args(mode)) as node:
         res = _open_loop_run(node, feed, 7)
     assert res.done and res.fault == "" and res.missed_samples == 3, res.message
     x = [round((p - 5e-3) * 1e6, 6) for p in res.position_m]
@@ -90,16 +92,16 @@ def test_realtime_gap_is_held_and_counted_in_the_run():
     assert "3 of them missed" in res.message
 
 
-def test_gap_in_lockstep_and_jump_in_realtime_are_stage_resets():
-    feed = [(0, 5e-3), (1, 5e-3), (2, 5e-3), (4, 5e-3)]
-    with in_process_node(ControllerNode, mode_args("lockstep")) as node:
+@pytest.mark.parametrize("mode", ["realtime", "lockstep"])
+@pytest.mark.parametrize("after", [3, 6])
+def test_a_new_reset_count_is_a_stage_reset_whatever_the_gap(mode, after):
+    # a reset to where the table is (as a friction change does), next index or several
+    # later (samples missed around it): a reset, never missed samples
+    feed = [(0, 5e-3, 0), (1, 5e-3, 0), (2, 5e-3, 0), (after, 5e-3, 1)]
+    with in_process_node(ControllerNode, mode_args(mode)) as node:
         res = _open_loop_run(node, feed, 7)
-    assert res.done and "stage reset mid-run" in res.fault and res.missed_samples == 0
-    # realtime, but the table moved 1 mm in 2 sample periods: a reset, not a miss
-    feed = [(0, 5e-3), (1, 5e-3), (2, 5e-3), (4, 6e-3)]
-    with in_process_node(ControllerNode, mode_args("realtime")) as node:
-        res = _open_loop_run(node, feed, 7)
-    assert res.done and "stage reset mid-run" in res.fault, res.fault
+    assert res.done and "stage reset mid-run (sample 2 -> " in res.fault, res.fault
+    assert res.missed_samples == 0
 
 
 def test_held_samples_keep_the_reference_schedule_and_stop_at_the_run_end():
@@ -117,3 +119,30 @@ def test_held_samples_keep_the_reference_schedule_and_stop_at_the_run_end():
     assert run.done and rec.missed_samples == 5
     assert rec.reference_m.tolist() == [0.0, 0.0, 0.0, 1e-6, 1e-6, 1e-6]
     assert rec.command_a.tolist() == [0.5] * 6 and rec.laser_m.tolist() == [5e-3] * 6
+
+
+def test_simulator_counts_resets_and_friction_changes_in_stage_state():
+    # the controller tells a reset from missed samples by reset_count alone, so every
+    # service that puts the table at rest must bump it (and skip an index), and nothing
+    # else may: the counts seen on stage/state after each call
+    from nctf_controller.controller_node import cdr_state as read_state
+    from nctf_msgs.srv import ResetStage, SetFrictionCondition
+
+    with in_process_node(SimNode, mode_args("lockstep")) as node:
+        seen: list[tuple[int, int]] = []  # (sample index, reset count)
+        node.pub_state.publish = lambda data: seen.append(
+            (read_state(data)[2], read_state(data)[7]))
+        node._publish_sample()
+        node._publish_sample()  # a lockstep resend: same sample, same count
+        # each service publishes the first sample after it (lockstep, not held)
+        res = node._on_reset(ResetStage.Request(position_m=12e-3), ResetStage.Response())
+        assert res.success, res.message
+        res = node._on_friction(SetFrictionCondition.Request(condition="warm"),
+                                SetFrictionCondition.Response())
+        assert res.success, res.message
+        bad = node._on_friction(SetFrictionCondition.Request(condition="no such"),
+                                SetFrictionCondition.Response())
+        assert not bad.success
+        node._publish_sample()
+    k0 = seen[0][0]
+    assert seen == [(k0, 0), (k0, 0), (k0 + 1, 1), (k0 + 2, 2), (k0 + 2, 2)], seen

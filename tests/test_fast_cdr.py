@@ -32,14 +32,16 @@ def test_stage_state_and_truth_packed_by_the_sim_read_back_field_for_field(seed)
     pos, cur = _values(rng, 2)
     enc = rng.randrange(-2**63, 2**63)
     sat, lim, fault = rng.random() < 0.5, rng.random() < 0.5, rng.choice(FAULTS)
-    m = deserialize_message(sim_node.cdr_state(sec, nsec, k, pos, enc, cur, sat, lim, fault),
-                            StageState)
+    resets = rng.randrange(2**32)
+    m = deserialize_message(
+        sim_node.cdr_state(sec, nsec, k, pos, enc, cur, sat, lim, fault, resets), StageState)
     assert (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) == (sec, nsec, "")
-    assert (m.sample_index, m.position_m, m.encoder_count, m.current_a) == (k, pos, enc, cur)
+    assert (m.sample_index, m.reset_count) == (k, resets)
+    assert (m.position_m, m.encoder_count, m.current_a) == (pos, enc, cur)
     assert (m.amplifier_saturated, m.travel_limit_active, m.fault) == (sat, lim, fault)
     # and the controller's reader gets the same from rclpy's own bytes
     assert controller_node.cdr_state(serialize_message(m)) == (sec, nsec, k, pos, cur, sat,
-                                                                fault)
+                                                                fault, resets)
     vals = _values(rng, 10)
     t = deserialize_message(sim_node.cdr_truth(sec, nsec, k, vals, fault), StageTruth)
     assert (t.header.stamp.sec, t.sample_index, t.friction_condition) == (sec, k, fault)

@@ -93,17 +93,17 @@ def _sec_nsec(t_s: float) -> tuple[int, int]:
 # Offsets are from the end of the 4-byte encapsulation header. Header: stamp (int32 sec,
 # uint32 nanosec), frame_id "" (uint32 length 1, NUL), padding to 16.
 _ENCAP = b"\x00\x01\x00\x00"
-_STATE = struct.Struct("<4siIIB3xQdqd??2xI")   # ... fault length, then fault + NUL
+_STATE = struct.Struct("<4siIIB3xQI4xdqd??2xI")   # ... fault length, then fault + NUL
 _TRUTH = struct.Struct("<4siIIB3xQ10dI")       # ... friction_condition length, text + NUL
 _CMD_HEAD = struct.Struct("<4siII")             # encapsulation, stamp, frame_id length
 _CMD_TAIL = struct.Struct("<Qd")
 
 
 def cdr_state(sec: int, nsec: int, k: int, pos: float, enc: int, cur: float, sat: bool,
-              limit: bool, fault: str) -> bytes:
-    """nctf_msgs/StageState as CDR bytes."""
+              limit: bool, fault: str, resets: int = 0) -> bytes:
+    """nctf_msgs/StageState as CDR bytes (resets: its reset_count)."""
     f = fault.encode()
-    return _STATE.pack(_ENCAP, sec, nsec, 1, 0, k, pos, enc, cur, sat, limit,
+    return _STATE.pack(_ENCAP, sec, nsec, 1, 0, k, resets, pos, enc, cur, sat, limit,
                        len(f) + 1) + f + b"\0"
 
 
@@ -177,6 +177,7 @@ class SimNode(Node):
 
         self._lock = threading.Lock()
         self.k = 0  # global sample index: never goes backwards
+        self._resets = 0  # StageState.reset_count: resets (and friction changes) served
         self._held = False
         self._hold_at: int | None = None  # lockstep: hold once this sample is published
         self._condition = self.cfg["friction_condition"]
@@ -259,8 +260,8 @@ class SimNode(Node):
         k = self.k
         sec, nsec = _sec_nsec(k * self.plant.params.sample_period_s)
         enc = min(max(s.encoder_count, -2**63), 2**63 - 1)  # int64, whatever the plant
-        self.pub_state.publish(cdr_state(sec, nsec, k, s.laser_m, enc,
-                                         s.current_a, s.saturated, bool(s.fault), s.fault))
+        self.pub_state.publish(cdr_state(sec, nsec, k, s.laser_m, enc, s.current_a,
+                                         s.saturated, bool(s.fault), s.fault, self._resets))
         self._sent_wall = time.perf_counter()
         if self._publish_truth and k % self._truth_every == 0:
             self.pub_truth.publish(self._truth(s, sec, nsec, k))
@@ -402,6 +403,7 @@ class SimNode(Node):
                 res.success, res.message = False, f"reset refused: {exc or repr(exc)}"
                 return res
             self.k += 1  # the first sample after the reset gets a fresh index
+            self._resets += 1
             self._hold_at = None
             res.sample_index = self.k
             res.laser_position_m = self.plant.sample().laser_m
@@ -463,6 +465,7 @@ class SimNode(Node):
             self.plant.reset(min(max(x, params.travel_min_m), params.travel_max_m))
             self._condition = name
             self.k += 1
+            self._resets += 1
             if self.lockstep and not self._held:
                 self._publish_sample()
         res.success, res.condition = True, name

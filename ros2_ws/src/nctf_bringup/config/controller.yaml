@@ -10,7 +10,7 @@ nctf_controller:
     u_max_a: 6.0                # amplifier limit us of Eq. 6 (A)
     state_every: 1              # publish controller/state every N samples
     time_mode: lockstep         # the simulator's (the launch file and graph.py pass it):
-                                # stage/state QoS, and how a gap in sample indexes is read
+                                # the stage/state QoS (reliable, best effort)
     pid:                        # the conventional PID baseline (mode pid)
       p: 0.0                    # proportional gain (A/m)
       i: 0.0                    # integral gain (A/(m s))

@@ -9,8 +9,9 @@ stepped through nctf_controller.runs.Run and fetched with controller/get_run.
 Per sample the state is taken as raw CDR and the command and controller/state are packed
 straight into CDR (`cdr_*` below, checked against rclpy's serializer in
 tests/test_fast_cdr.py): rclpy message objects cost more than the control law itself.
-A stage sample index that goes back (the simulator restarted) or jumps ends a run with a
-fault that says so.
+A stage sample index that goes back (the simulator restarted) or a new reset_count (a
+stage reset) ends a run with a fault that says so; an index that jumps without a reset is
+samples this controller missed (realtime), held in the run's trace and counted.
 """
 
 from __future__ import annotations
@@ -49,10 +50,6 @@ resend). Best effort for realtime: a reliable reader that fell behind (a restart
 controller on a loaded machine) was sent the backlog and answered samples seconds old,
 which the simulator's watchdog rightly ignores; a best-effort one answers the newest."""
 SAMPLE_PERIOD_S = 2e-4
-RESET_SPEED_M_S = 0.5
-"""Realtime: a gap in sample indexes whose position jump needs more than this speed is a
-stage reset, not missed samples (the stage tops out near 0.17 m/s: 45 V over the 0.086
-V s/rad back EMF, 2 mm per turn)."""
 MAX_TRACES = 8  # finished run traces kept for get_run
 
 _GAIN = FloatingPointRange(from_value=0.0, to_value=1e9, step=0.0)
@@ -72,8 +69,7 @@ PARAMS: dict[str, tuple[object, str, FloatingPointRange | None]] = {
     "pid.tracking_time_constant": (0.0, "back-calculation tracking time (s); 0: auto", None),
     "state_every": (1, "publish controller/state every N samples", None),
     "time_mode": ("lockstep", "the simulator's time mode, lockstep or realtime: the "
-                  "stage/state QoS, and whether a gap in sample indexes is a stage reset "
-                  "(lockstep) or missed samples (realtime); start-up only", None),
+                  "stage/state QoS (reliable, best effort); start-up only", None),
 }
 READ_ONLY = ("time_mode",)
 
@@ -81,26 +77,26 @@ READ_ONLY = ("time_mode",)
 # -- CDR (little endian, XCDR1 as Fast DDS writes it) -----------------------------------
 _ENCAP = b"\x00\x01\x00\x00"
 _HEAD = struct.Struct("<4siII")            # encapsulation, stamp sec/nanosec, frame_id len
-_STATE_BODY = struct.Struct("<Qdqd??2xI")  # after the header: sample_index ... fault len
+_STATE_BODY = struct.Struct("<QI4xdqd??2xI")  # after the header: sample_index ... fault len
 _CMD = struct.Struct("<4siIIB3xQd")
 _CS_HEAD = struct.Struct("<4siIIB3xQI")    # ..., sample_index, mode length
 _CS_BODY = struct.Struct("<10d?7x2d")
 
 
 def cdr_state(data: bytes) -> tuple:
-    """(sec, nsec, sample_index, position_m, current_a, saturated, fault) of a StageState
-    in CDR bytes."""
+    """(sec, nsec, sample_index, position_m, current_a, saturated, fault, reset_count) of
+    a StageState in CDR bytes."""
     if data[1] != 1:  # not little endian: the slow, general way
         m = deserialize_message(data, StageState)
         return (m.header.stamp.sec, m.header.stamp.nanosec, m.sample_index, m.position_m,
-                m.current_a, m.amplifier_saturated, m.fault)
+                m.current_a, m.amplifier_saturated, m.fault, m.reset_count)
     _, sec, nsec, n = _HEAD.unpack_from(data)
     off = 12 + n
     off += -off % 8
-    k, pos, _enc, cur, sat, _lim, nf = _STATE_BODY.unpack_from(data, 4 + off)
+    k, resets, pos, _enc, cur, sat, _lim, nf = _STATE_BODY.unpack_from(data, 4 + off)
     o = 4 + off + _STATE_BODY.size
     fault = data[o:o + nf - 1].decode(errors="replace") if nf > 1 else ""
-    return sec, nsec, k, pos, cur, sat, fault
+    return sec, nsec, k, pos, cur, sat, fault, resets
 
 
 def cdr_command(sec: int, nsec: int, k: int, current_a: float) -> bytes:
@@ -133,7 +129,6 @@ class ControllerNode(Node):
         if time_mode not in STATE_RELIABILITY:
             raise ValueError(f"time_mode {time_mode!r}: expected "
                              f"{' or '.join(STATE_RELIABILITY)}")
-        self.realtime = time_mode == "realtime"
         self.missed_samples = 0  # realtime: stage samples never received, since start-up
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -143,7 +138,7 @@ class ControllerNode(Node):
         self.reference_m: float | None = None
         self.last_k = -1
         self.last_cmd = 0.0
-        self.last_x = 0.0  # laser position of sample last_k (m)
+        self.last_resets = -1  # StageState.reset_count of sample last_k
         self._stage_seen = False  # for the one "first stage sample" log line
         self.last_sample_wall = time.monotonic()
         self._armed_wall = self.last_sample_wall
@@ -168,7 +163,7 @@ class ControllerNode(Node):
 
     # -- per sample -----------------------------------------------------------------
     def _on_state(self, data: bytes) -> None:
-        sec, nsec, k, x, current, saturated, fault = cdr_state(data)
+        sec, nsec, k, x, current, saturated, fault, resets = cdr_state(data)
         with self._lock:
             self.last_sample_wall = time.monotonic()
             if not self._stage_seen:
@@ -183,20 +178,19 @@ class ControllerNode(Node):
                 self._fail_armed(f"simulator restarted (sample index went back from "
                                  f"{self.last_k} to {k}) after the run was armed")
             periods = 1
+            reset = self.last_k >= 0 and resets != self.last_resets
             if self.armed is not None and (self.armed[1] < 0 or k >= self.armed[1]):
                 self._start_run(x, k)
-            elif (self.realtime and self.last_k >= 0 and k > self.last_k + 1 and abs(
-                    x - self.last_x) <= RESET_SPEED_M_S * (k - self.last_k) * SAMPLE_PERIOD_S):
-                # realtime: samples this controller never got (it fell behind; the
-                # stage held the last command meanwhile), not a reset (a jump no motion
-                # could make in that time)
+            elif self.last_k >= 0 and k > self.last_k + 1 and not reset:
+                # samples this controller never got (realtime: it fell behind; the stage
+                # held the last command meanwhile); lockstep is reliable: none go missing
                 periods = k - self.last_k
                 self._missed(periods - 1)
-            elif k != self.last_k + 1:
+            elif k != self.last_k + 1 or reset:
                 if self.last_k >= 0:
                     why = (f"simulator restarted (sample index went back from {self.last_k}"
                            f" to {k})" if restarted else
-                           f"stage sample gap ({self.last_k} -> {k}): stage reset mid-run")
+                           f"stage reset mid-run (sample {self.last_k} -> {k})")
                     if self.run is not None:
                         self._finish_run(why)
                     elif restarted:
@@ -210,7 +204,7 @@ class ControllerNode(Node):
                 self.get_logger().error(f"sample {k}: {exc}; commanding 0 A",
                                         throttle_duration_sec=1.0)
                 u = 0.0
-            self.last_k, self.last_cmd, self.last_x = k, u, x
+            self.last_k, self.last_cmd, self.last_resets = k, u, resets
             self.pub_cmd.publish(cdr_command(sec, nsec, k, u))
             if run is not None:
                 run.record(x, ref, u, current, saturated, self.core.state().frozen, fault)

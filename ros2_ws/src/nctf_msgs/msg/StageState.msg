@@ -5,6 +5,9 @@
 
 std_msgs/Header header        # stamp: sim time of sample k (s); frame_id: "" (unused)
 uint64 sample_index           # k: samples since the simulator started; never resets
+uint32 reset_count            # stage resets since the simulator started (stage/reset,
+                              # stage/set_friction: the table put at rest, the index
+                              # skipping one); a change tells a reset from missed samples
 
 float64 position_m            # laser interferometer reading of the table (m): true position
                               # plus sensor noise, quantised to the laser resolution
