@@ -111,3 +111,52 @@ def test_missing_bag_folder_error_names_the_path(tmp_path):
     with pytest.raises(BagError, match="no such bag"):
         BagReader(tmp_path / "absent")
     assert issubclass(ExtractError, BagError)
+
+
+def _state_bag(folder, search=()):
+    from ballscrew_sim.sim_node import cdr_state
+    from nctf_bringup.bag.writer import write_bag
+
+    data = [("/stage/state", cdr_state(0, k * 200_000, k, 5e-3, 0, 0.0, False, False, ""))
+            for k in range(3)]
+    write_bag(folder, {"/stage/state": "nctf_msgs/msg/StageState"}, data, search=search)
+    return folder
+
+
+def test_replay_refuses_a_bag_whose_message_type_changed_since(tmp_path):
+    # StageState as it was before reset_count: replayed under today's type its bytes
+    # would be misread (reset_count where position_m was), so the replay must refuse it,
+    # naming the topic; a bag of today's type is accepted
+    import json
+
+    from graph_helpers import in_process_node
+    from nctf_bringup.bag.schemas import find_definition, type_hash
+    from nctf_bringup.replay_node import ReplayNode
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    old = tmp_path / "share" / "nctf_msgs" / "msg"
+    old.mkdir(parents=True)
+    text = find_definition("nctf_msgs/msg/StageState").read_text()
+    assert "uint32 reset_count" in text
+    before = "\n".join(line for line in text.splitlines()
+                       if not line.startswith("uint32 reset_count"))
+    old.joinpath("StageState.msg").write_text(before)
+    # its RIHS01 hash as rosidl would have generated it (rosbags computes the same:
+    # checked on today's definition against the installed .json)
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg(text, "nctf_msgs/msg/StageState"))
+    assert store.hash_rihs01("nctf_msgs/msg/StageState") == type_hash(
+        "nctf_msgs/msg/StageState")
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg(before, "nctf_msgs/msg/StageState"))
+    old.joinpath("StageState.json").write_text(json.dumps({"type_hashes": [{
+        "type_name": "nctf_msgs/msg/StageState",
+        "hash_string": store.hash_rihs01("nctf_msgs/msg/StageState")}]}))
+    stale = _state_bag(tmp_path / "stale", search=[tmp_path / "share"])
+    with pytest.raises(BagError, match=r"^/stage/state: the bag's nctf_msgs/msg/StageState "
+                       r"\(RIHS01_.*\) is not the installed one .*another version"), \
+            in_process_node(ReplayNode, ["--ros-args", "-p", f"bag:={stale}"]):
+        pass
+    current = _state_bag(tmp_path / "current")
+    with in_process_node(ReplayNode, ["--ros-args", "-p", f"bag:={current}"]) as node:
+        assert set(node.pubs) == {"/stage/state"}

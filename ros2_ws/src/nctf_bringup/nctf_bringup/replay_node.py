@@ -27,6 +27,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from .bag import schemas
 from .bag.reader import BagError, BagReader
 from .recorder_node import message_class
 
@@ -52,6 +53,26 @@ def publisher_qos(metadata: dict[str, str]) -> QoSProfile:
                       durability=dur)
 
 
+def check_types(topics: dict[str, Any]) -> None:
+    """Raise BagError if a topic's recorded type hash is not the installed type's: its
+    bytes would be published under the installed type and misread by every subscriber
+    (a bag recorded before a message changed, e.g. StageState's reset_count)."""
+    for name, t in topics.items():
+        recorded = t.metadata.get("topic_type_hash", "")
+        if not recorded:
+            continue  # a bag without hashes (older rosbag2): nothing to compare
+        try:
+            installed = schemas.type_hash(t.type)
+        except schemas.SchemaError as exc:
+            raise BagError(f"{name}: {exc}") from exc
+        if recorded != installed:
+            raise BagError(
+                f"{name}: the bag's {t.type} ({recorded[:18]}...) is not the installed one "
+                f"({installed[:18]}...): recorded with another version of the message, its "
+                "bytes would be misread; replay it with the version that recorded it "
+                "(its definition is in the bag's schema)")
+
+
 class ReplayNode(Node):
     """Wiring only: bag messages -> raw publishes, paced by their log times."""
 
@@ -67,6 +88,7 @@ class ReplayNode(Node):
                        if (not wanted or n in wanted) and t.message_count > 0}
         if wanted:
             self.bag.require(wanted)
+        check_types(self.topics)
         self.pubs = {n: self.create_publisher(message_class(t.type), n,
                                               publisher_qos(t.metadata))
                      for n, t in self.topics.items()}
