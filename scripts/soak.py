@@ -161,7 +161,8 @@ def main() -> int:
                                               for k, p in pids.items()), flush=True)
             wall = time.monotonic() - t0_wall
             rss_end = {k: rss_kb(p) for k, p in pids.items()}
-            stop = client.call(StopRecording, "recorder/stop", StopRecording.Request(), 120)
+            stop = client.call(StopRecording, "recorder/stop",
+                               StopRecording.Request(bag_path=str(bag)), 120)
             assert stop.success, stop.message
             report.update(wall_s=wall, real_time_factor=(now["t"] - t_start) / wall,
                           steps=steps, rss_start_kb=rss_start, rss_end_kb=rss_end,

@@ -145,12 +145,12 @@ def test_start_keeps_the_message_that_showed_a_stream_flowing(graph_env, tmp_pat
     assert [bag.decode(m).sample_index for m in bag.messages(["/stage/state"])] == sent
 
 
-def test_a_repeated_start_naming_the_open_bag_succeeds_and_others_are_refused(
-        graph_env, tmp_path):
+def test_repeated_named_start_and_stop_succeed_and_others_are_refused(graph_env, tmp_path):
     # A client whose start reply was lost asks again with the same bag_path: it must get
     # success and the same bag, the recording going on untouched (one bag, every message
     # from its start to the stop in it); a start naming another bag, or none, while
-    # recording is still refused, and the recorder goes on serving.
+    # recording is still refused, and the recorder goes on serving. The same for a stop
+    # naming the bag it closed: a repeat gets the first answer again.
     import time
 
     from nctf_bringup.client import GraphClient
@@ -192,8 +192,21 @@ def test_a_repeated_start_naming_the_open_bag_succeeds_and_others_are_refused(
             while time.monotonic() < end:
                 client.executor.spin_once(timeout_sec=0.02)
             timer.cancel()  # no more sends: the stop drains the rest
-            stop = client.call(StopRecording, "recorder/stop", StopRecording.Request(), 60)
-            assert stop.success and stop.bag_path == str(bag_a), stop.message
+
+            def stop(path) -> StopRecording.Response:
+                return client.call(StopRecording, "recorder/stop",
+                                   StopRecording.Request(bag_path=str(path)), 60)
+
+            assert not stop(bag_b).success  # not the open bag: refused, still recording
+            closed = stop(bag_a)
+            assert closed.success and closed.bag_path == str(bag_a), closed.message
+            # a stop whose reply was lost, asked again: the same answer
+            repeat = stop(bag_a)
+            assert repeat.success and "already" in repeat.message, repeat.message
+            assert (repeat.bag_path, repeat.message_count) == (
+                str(bag_a), closed.message_count)
+            unnamed = stop("")
+            assert not unnamed.success and unnamed.message == "not recording"
     finally:
         client.close()
     assert not bag_b.exists()

@@ -137,9 +137,13 @@ def test_idempotent_names_match_under_a_namespace_and_only_whole_names(name, ret
 @pytest.mark.parametrize(("name", "bag_path", "retried"), [
     ("recorder/start", "/tmp/bags/run1", True), ("/ns/recorder/start", "/tmp/b", True),
     ("recorder/start", "", False),  # a repeat would open a second, auto-named bag
-    ("recorder/stop", "/tmp/b", False),
+    ("recorder/stop", "/tmp/b", True),
+    ("recorder/stop", "", False),  # a repeat would answer "not recording"
 ])
-def test_a_recorder_start_is_retried_only_when_it_names_its_bag(name, bag_path, retried):
-    from nctf_msgs.srv import StartRecording
+def test_recorder_start_and_stop_are_retried_only_when_they_name_their_bag(
+        name, bag_path, retried):
+    from nctf_msgs.srv import StartRecording, StopRecording
 
-    assert is_idempotent(name, StartRecording.Request(bag_path=bag_path)) is retried
+    srv = StartRecording if name.endswith("start") else StopRecording
+    assert is_idempotent(name, srv.Request(bag_path=bag_path)) is retried
+    assert is_idempotent(name) is False  # without the request: never

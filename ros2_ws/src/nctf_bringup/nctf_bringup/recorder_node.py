@@ -67,6 +67,7 @@ class RecorderNode(Node):
         self._specs: dict[str, TopicSpec] = dict(DEFAULT_TOPICS)
         self._subs: dict[str, Any] = {}
         self.recording: Recording | None = None
+        self._last_stop: StopRecording.Response | None = None  # answered again on a repeat
         for topic in self._specs:
             self._subscribe(topic)
         self.create_service(StartRecording, "recorder/start", self._on_start)
@@ -213,8 +214,20 @@ class RecorderNode(Node):
             self.get_logger().warning(text)
         return response
 
-    def _on_stop(self, _request: StopRecording.Request, response: StopRecording.Response
+    def _on_stop(self, request: StopRecording.Request, response: StopRecording.Response
                  ) -> StopRecording.Response:
+        named = request.bag_path
+        if named and not self._is(named, self.recording):
+            last = self._last_stop
+            if last is not None and self._is(named, last):  # a repeat: the same answer
+                response.success, response.bag_path = True, last.bag_path
+                response.message_count = last.message_count
+                response.message = last.message + " (already: a repeated stop)"
+            else:
+                response.success = False
+                response.message = f"not recording {named}" + (
+                    f" (recording {self.recording.path})" if self.recording else "")
+            return response
         if self.recording is None:
             response.success, response.message = False, "not recording"
             return response
@@ -224,7 +237,18 @@ class RecorderNode(Node):
         response.message_count = closed.message_count
         response.message = f"closed {closed.path}: {closed.message_count} messages (" + \
             ", ".join(f"{k} {v}" for k, v in closed.counts.items()) + ")"
+        self._last_stop = StopRecording.Response(
+            success=True, message=response.message, bag_path=response.bag_path,
+            message_count=response.message_count)
         return response
+
+    @staticmethod
+    def _is(path: str, bag: Any) -> bool:
+        """True if ``path`` names ``bag`` (an open Recording or a stop's response)."""
+        if bag is None:
+            return False
+        other = bag.bag_path if isinstance(bag, StopRecording.Response) else bag.path
+        return Path(path).resolve() == Path(other).resolve()
 
     def stop(self) -> Any:
         """Drain what is still in flight (Recording.drained), then close the bag.

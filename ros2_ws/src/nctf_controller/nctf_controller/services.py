@@ -4,9 +4,10 @@ the scripts' GraphClient both retry from.
 A DDS service response is sometimes lost on a saturated 2-core machine (the server logged
 the request, the client never saw the reply); a call to one of these is sent again rather
 than left to hang, because a second request has the same effect as the first.
-Experiments (tuner/*) and the recorder's stop are not in the list: doing them twice is not
-doing them once. The recorder's start is, when it names its bag: a repeat naming the open
-bag is answered success (a start without a name would open a second, auto-named bag).
+Experiments (tuner/*) are not in the list: doing them twice is not doing them once. The
+recorder's start and stop are, when they name their bag: a start naming the open bag, or a
+stop naming the bag just closed, is answered as the first was (without a name, a repeated
+start would open a second bag and a repeated stop answer "not recording").
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ IDEMPOTENT_SERVICES = frozenset({
     "stage/reset", "stage/release", "stage/set_friction",
     "stage/run_until",  # to an absolute sample index
 })
-IDEMPOTENT_WHEN_NAMED = {"recorder/start": "bag_path"}
+IDEMPOTENT_WHEN_NAMED = {"recorder/start": "bag_path", "recorder/stop": "bag_path"}
 """Services idempotent when the request's field (here the bag) is not empty."""
 
 

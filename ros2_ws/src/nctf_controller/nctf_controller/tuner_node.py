@@ -192,7 +192,8 @@ class TunerNode(Node):
     def _record_stop(self, bag: str) -> None:
         if bag:
             try:
-                res = self.stage._call(self._rec_stop, StopRecording.Request(), 30.0)
+                res = self.stage._call(self._rec_stop, StopRecording.Request(bag_path=bag),
+                                       30.0)
                 self.get_logger().info(f"bag {res.bag_path}: {res.message_count} messages")
             except StageError as exc:
                 self.get_logger().error(f"recorder stop failed: {exc}")
