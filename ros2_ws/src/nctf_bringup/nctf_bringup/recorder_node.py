@@ -5,7 +5,9 @@ Services ``recorder/start`` (StartRecording: bag_path, topics) and ``recorder/st
 from the node's start (raw CDR, reliable, KEEP_ALL: a lagging recorder makes DDS hold
 messages back rather than drop them), so a start takes effect at once, with no
 discovery delay; messages are only written while a bag is open. A stop waits until the
-bag is drained (see nctf_bringup.bag.recording) before it closes the bag.
+bag is drained (see nctf_bringup.bag.recording) before it closes the bag. A start naming
+the open bag, or a stop naming the bag just closed, is answered as the first was, so a
+client whose reply was lost can ask again (nctf_controller.services).
 
 Parameters: bag_dir (folder for bags started with bag_path ""), bag_path (start
 recording at once when set), compression (zstd, lz4, none), chunk_size, stop_timeout_s,
