@@ -15,7 +15,8 @@ stage/timing; takes stage/current_command. Two time modes:
   there at tick j counts as missing at that tick, and if it comes later, as late. A
   watchdog drops the current to 0 A once `watchdog_samples` ticks passed without a
   fresh command (documented in docs/faults.md).
-Sample index and sim time never go backwards: a reset moves the table, not the clock.
+Sample index and sim time never go backwards: a reset moves the table, not the clock
+(and bumps StageState.reset_count).
 Physical parameters (Table 1, friction, sensors) take effect at the next reset.
 
 The per-sample messages (stage/state, stage/truth) are packed straight into CDR bytes
@@ -402,8 +403,7 @@ class SimNode(Node):
             except (ValueError, ArithmeticError) as exc:
                 res.success, res.message = False, f"reset refused: {exc or repr(exc)}"
                 return res
-            self.k += 1  # the first sample after the reset gets a fresh index
-            self._resets += 1
+            self._after_reset()
             self._hold_at = None
             res.sample_index = self.k
             res.laser_position_m = self.plant.sample().laser_m
@@ -415,6 +415,13 @@ class SimNode(Node):
                 self._publish_sample()
         self.get_logger().info(res.message + (" (held)" if res.held else ""))
         return res
+
+    def _after_reset(self) -> None:
+        """The table was put at rest (a reset, or a friction change that rebuilds the
+        plant): the next sample gets a fresh index and a new StageState.reset_count,
+        which is how the controller tells a reset from samples it missed."""
+        self.k += 1
+        self._resets += 1
 
     def _on_release(self, _req, res: Trigger.Response):
         with self._lock:
@@ -464,8 +471,7 @@ class SimNode(Node):
                                         warm_up_energy_j=self.plant.warm_up_energy_j)
             self.plant.reset(min(max(x, params.travel_min_m), params.travel_max_m))
             self._condition = name
-            self.k += 1
-            self._resets += 1
+            self._after_reset()
             if self.lockstep and not self._held:
                 self._publish_sample()
         res.success, res.condition = True, name

@@ -8,7 +8,7 @@ Each node loads its parameter YAML from this package's config/ (stage_table1.yam
 controller.yaml, tuner.yaml: the nodes' defaults, written out), then params_file if
 given (a ROS parameter file with sections per node name, or `/**` for all), then the
 time_mode and seed arguments (time_mode goes to the controller too: its stage/state
-QoS and how it reads a gap in sample indexes follow it). Without a ROS 2 distro,
+QoS follows it). Without a ROS 2 distro,
 ./scripts/graph.py up starts the same graph from the same executables.
 """
 

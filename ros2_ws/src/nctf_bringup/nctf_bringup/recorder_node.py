@@ -125,7 +125,7 @@ class RecorderNode(Node):
         start without a name, or naming another bag, while recording is refused."""
         if self.recording is not None:
             open_path = str(self.recording.path)
-            if bag_path and Path(bag_path).resolve() == Path(open_path).resolve():
+            if bag_path and _same_bag(bag_path, open_path):
                 return True, f"recording to {open_path} (already: a repeated start)", open_path
             return False, f"already recording to {open_path}", open_path
         names = list(topics) or list(DEFAULT_TOPICS)
@@ -219,9 +219,9 @@ class RecorderNode(Node):
     def _on_stop(self, request: StopRecording.Request, response: StopRecording.Response
                  ) -> StopRecording.Response:
         named = request.bag_path
-        if named and not self._is(named, self.recording):
+        if named and not (self.recording and _same_bag(named, str(self.recording.path))):
             last = self._last_stop
-            if last is not None and self._is(named, last):  # a repeat: the same answer
+            if last is not None and _same_bag(named, last.bag_path):  # a repeat
                 response.success, response.bag_path = True, last.bag_path
                 response.message_count = last.message_count
                 response.message = last.message + " (already: a repeated stop)"
@@ -243,14 +243,6 @@ class RecorderNode(Node):
             success=True, message=response.message, bag_path=response.bag_path,
             message_count=response.message_count)
         return response
-
-    @staticmethod
-    def _is(path: str, bag: Any) -> bool:
-        """True if ``path`` names ``bag`` (an open Recording or a stop's response)."""
-        if bag is None:
-            return False
-        other = bag.bag_path if isinstance(bag, StopRecording.Response) else bag.path
-        return Path(path).resolve() == Path(other).resolve()
 
     def stop(self) -> Any:
         """Drain what is still in flight (Recording.drained), then close the bag.
@@ -293,6 +285,11 @@ class RecorderNode(Node):
         closed = rec.close()
         self.get_logger().info(f"closed {closed.path}: {closed.counts}")
         return closed
+
+
+def _same_bag(a: str, b: str) -> bool:
+    """True if the two paths name the same bag folder."""
+    return Path(a).resolve() == Path(b).resolve()
 
 
 def _descriptor(text: str) -> Any:
