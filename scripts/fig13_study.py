@@ -9,16 +9,22 @@ the paper's procedure (open loop -> NCT, KPu search -> compensators at 60% margi
 the 20 mm step with and without antiwindup) on the in-process plant, through
 `nctf_controller.procedure.run_procedure`, with one thing changed.
 
+`--grid` runs instead every pairing of six open-loop runs with six omega_n T of C (36
+procedures) and ends with the smallest time ratio among the cases that overshoot 5% or
+more without antiwindup: whether any combination of those two unknowns gives the
+paper's pair of results.
+
 `--trace` prints instead the default case's step without antiwindup every 20 ms, with the
 integral of up rebuilt from the record (I = integral of (de/dt - NCT rate), velocity by
 backward difference as the controller computes it): why the overshoot is an oscillation.
 
-    python scripts/fig13_study.py [--jobs 2] [--trace]
+    python scripts/fig13_study.py [--jobs 2] [--grid | --trace]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -49,6 +55,19 @@ CASES: list[tuple[str, dict, dict]] = [
 ]
 """(label, ProcedureConfig changes, StageParams changes); the defaults are C at 0.3,
 6 A for 200 ms, 2 ohm."""
+
+GRID: list[tuple[str, dict, dict]] = [
+    (f"{i:.0f} A {t * 1e3:.0f} ms, C at {wt}",
+     {"open_loop_current_a": i, "open_loop_duration_s": t,
+      "compensators_omega_n_T": (0.02, 0.1, wt)}, {})
+    for i, t in ((1.0, 0.38), (2.0, 0.12), (2.0, 0.2), (3.0, 0.2), (4.0, 0.2), (6.0, 0.2))
+    for wt in (0.25, 0.27, 0.3, 0.33, 0.36, 0.4)
+]
+"""The open-loop run behind the NCT against compensator C's omega_n T (1 A for 380 ms and
+2 A for 120 ms give the paper's K = 32.3 mm/(A s) in docs/paper-notes.md)."""
+
+GRID_OVERSHOOT = 0.05
+"""--grid's summary looks at the cases that overshoot at least this much without antiwindup."""
 
 
 def run_case(case: tuple[str, dict, dict]) -> tuple[str, float, float | None, float,
@@ -86,6 +105,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--jobs", type=int, default=2, help="worker processes")
+    ap.add_argument("--grid", action="store_true",
+                    help="run the open-loop run x omega_n T grid instead")
     ap.add_argument("--trace", action="store_true",
                     help="print the default case's step without antiwindup instead")
     args = ap.parse_args()
@@ -97,11 +118,20 @@ def main() -> int:
           f"{'overshoot':>10s} {'reach':>7s} {'reach':>7s}")
     print(f"{'':28s} {'[mm/s]':>9s} {'no AW':>10s} {'[ms]':>7s} {'AW':>10s} {'[ms]':>7s} "
           f"{'ratio':>7s}")
+    big: list[float] = []  # time ratios of the cases overshooting GRID_OVERSHOOT (inf: never)
     with ProcessPoolExecutor(args.jobs) as pool:
-        for label, os_no, t_no, os_aw, t_aw, vmax in pool.map(run_case, CASES):
-            ratio = f"{t_no / t_aw:.2f}" if t_no is not None and t_aw else "-"
+        for label, os_no, t_no, os_aw, t_aw, vmax in pool.map(run_case,
+                                                              GRID if args.grid else CASES):
+            ratio = t_no / t_aw if t_no is not None and t_aw else math.inf
+            if os_no >= GRID_OVERSHOOT:
+                big.append(ratio)
             print(f"{label:28s} {vmax * 1e3:9.1f} {os_no * 100:9.2f}% {_ms(t_no):>7s} "
-                  f"{os_aw * 100:9.4f}% {_ms(t_aw):>7s} {ratio:>7s}", flush=True)
+                  f"{os_aw * 100:9.4f}% {_ms(t_aw):>7s} "
+                  f"{'-' if math.isinf(ratio) else f'{ratio:.2f}':>7s}", flush=True)
+    if args.grid:
+        print(f"\n{len(big)} of {len(GRID)} cases overshoot {GRID_OVERSHOOT:.0%} or more "
+              f"without antiwindup; their smallest time ratio: "
+              f"{min(big, default=math.nan):.2f}")
     print(f"\nthe paper: 9.3% / under 0.01%, time to reach +/-10 nm unchanged "
           f"({time.perf_counter() - t0:.0f} s)")
     return 0

@@ -274,7 +274,11 @@ def test_fuzzed_parameters_never_crash_a_node_and_refusals_say_why(graph):
     # a reason; they take effect at the next reset)
     res = client.call(ResetStage, "stage/reset", ResetStage.Request(position_m=10e-3), 30)
     assert res.success or res.message.strip(), res
+    # and keeps running on them: a laser noise of 1e300 m once passed, and a draw a few
+    # samples after this reset overflowed the count and killed the simulator
+    time.sleep(2.0)
     assert all(g.alive().values())
+    client.call(ListParameters, "/ballscrew_sim/list_parameters", ListParameters.Request(), 30)
 
 
 def test_discovery_is_localhost_only_and_per_domain(graph):

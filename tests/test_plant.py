@@ -175,3 +175,23 @@ def test_computation_delay_applies_the_command_one_sample_later():
     assert p1.sample().current_a == 0.0
     p1.step(0.0)
     assert p1.sample().current_a == 1.0
+
+
+@pytest.mark.parametrize("changes, named", [
+    ({"travel_max_m": 1e300}, "travel range"),
+    ({"laser_resolution_m": 5e-324}, "laser_resolution_m"),
+    ({"laser_noise_std_m": 1e300}, "laser_noise_std_m"),
+])
+def test_parameters_that_could_overflow_the_laser_count_are_refused_by_name(changes, named):
+    # the noise case is one the simulator's one-sample trial let through (a later draw
+    # overflowed the count and killed the node): a plant built without validation shows it
+    bad = dataclasses.replace(StageParams(), **changes)
+    with pytest.raises(ValueError, match=named):
+        bad.validate()
+    if "laser_noise_std_m" in changes:
+        plant = BallscrewPlant(bad)
+        with pytest.raises(OverflowError):
+            for _ in range(100):  # |a unit normal draw| > 0.22 overflows: 83% each
+                plant.step(0.0)
+                plant.sample()
+    assert dataclasses.replace(StageParams(), **EXACT_SENSOR).validate()  # 0: unquantised

@@ -19,6 +19,12 @@ SCREW_RATIO_M_PER_RAD = LEAD_M_PER_REV / (2.0 * math.pi)
 """r = lead / 2 pi: table metres per screw radian."""
 
 
+MAX_TRAVEL_M = 1e3
+"""Travel limits must lie within +/- this [m] (a kilometre: any stage, finite counts)."""
+MIN_LASER_RESOLUTION_M = 1e-15
+"""Smallest non-zero laser quantum [m] (a femtometre, far below any interferometer)."""
+
+
 @dataclass(frozen=True)
 class LuGreParams:
     """LuGre friction on the screw (Canudas de Wit et al., IEEE TAC 1995).
@@ -105,6 +111,17 @@ class StageParams:
                 raise ValueError(f"{name} = {value!r} must be {'>' if strict else '>='} 0")
         if not self.travel_min_m < self.travel_max_m:
             raise ValueError("travel_min_m must be below travel_max_m")
+        # Bounds that keep the laser count a finite number for every reading (found by
+        # fuzzing: a noise std of 1e300 m passed the trial and a later draw overflowed),
+        # far outside any real stage.
+        if max(abs(self.travel_min_m), abs(self.travel_max_m)) > MAX_TRAVEL_M:
+            raise ValueError(f"the travel range must lie within +/-{MAX_TRAVEL_M:g} m")
+        if 0.0 < self.laser_resolution_m < MIN_LASER_RESOLUTION_M:
+            raise ValueError(f"laser_resolution_m = {self.laser_resolution_m!r} must be 0 "
+                             f"(unquantised) or >= {MIN_LASER_RESOLUTION_M:g} m")
+        if self.laser_noise_std_m > self.travel_max_m - self.travel_min_m:
+            raise ValueError(f"laser_noise_std_m = {self.laser_noise_std_m!r} m is wider "
+                             "than the travel range: no position measurement")
         if not 1 <= self.substeps <= 10000:
             raise ValueError(f"substeps = {self.substeps} must be in 1..10000")
         if self.delay_samples not in (0, 1, 2):

@@ -181,6 +181,7 @@ class SimNode(Node):
         self._resets = 0  # StageState.reset_count: resets (and friction changes) served
         self._held = False
         self._hold_at: int | None = None  # lockstep: hold once this sample is published
+        self._failed = ""  # why the plant stopped the stage (numerical failure), until reset
         self._condition = self.cfg["friction_condition"]
         self.plant = self._build_plant(self._condition)
         self.plant.reset(self.cfg["initial_position_m"])
@@ -329,9 +330,7 @@ class SimNode(Node):
             self._lat_sum += lat
             self._lat_n += 1
             self._lat_max = max(self._lat_max, lat)
-            self.plant.step(current)
-            self.k += 1
-            self._publish_sample()
+            self._advance(current)
             if self._hold_at is not None and self.k >= self._hold_at:
                 self._held, self._hold_at = True, None
 
@@ -383,9 +382,21 @@ class SimNode(Node):
                         f"{self._rt_last_seen}, taken at tick {self._rt_taken_tick})")
                 current = 0.0
             if not self._held:
-                self.plant.step(current)
-                self.k += 1
-                self._publish_sample()
+                self._advance(current)
+
+    def _advance(self, current_a: float) -> None:
+        """Step the plant one sample and publish it. A plant that fails numerically
+        (extreme parameters the trial let through) stops the stage with an error instead
+        of killing the node: the services go on, and stage/reset recovers."""
+        try:
+            self.plant.step(current_a)
+            self.k += 1
+            self._publish_sample()
+        except (ArithmeticError, ValueError) as exc:
+            self._failed = (f"the plant failed at sample {self.k}: {exc or repr(exc)}; "
+                            "the stage is stopped until stage/reset")
+            self._held, self._hold_at = True, None
+            self.get_logger().error(self._failed)
 
     # -- services ---------------------------------------------------------------------
     def _on_reset(self, req: ResetStage.Request, res: ResetStage.Response):
@@ -422,9 +433,13 @@ class SimNode(Node):
         which is how the controller tells a reset from samples it missed."""
         self.k += 1
         self._resets += 1
+        self._failed = ""
 
     def _on_release(self, _req, res: Trigger.Response):
         with self._lock:
+            if self._failed:
+                res.success, res.message = False, f"release refused: {self._failed}"
+                return res
             self._hold_at = None
             if not self._held:
                 res.success, res.message = True, "not held"
@@ -441,6 +456,9 @@ class SimNode(Node):
                 res.success, res.message = False, (
                     "stage/run_until refused: time_mode is realtime (the wall clock runs "
                     "the stage); it needs lockstep")
+                return res
+            if self._failed:
+                res.success, res.message = False, f"run_until refused: {self._failed}"
                 return res
             until = int(req.until_index)
             if until <= self.k:  # got there already: a repeat, or nothing to run
