@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Fig. 13 study: how the windup overshoot and the time to reach +/-10 nm depend on what
 the paper leaves open (compensator C's omega_n T, the open-loop run behind the NCT, the
-winding resistance).
+winding resistance, the friction).
 
 The paper reports 9.3% overshoot without antiwindup and an unchanged time to reach
 +/-10 nm; the emulation does not reproduce the second part (README, issue 4). Each row is
@@ -52,6 +52,11 @@ CASES: list[tuple[str, dict, dict]] = [
        {"open_loop_current_a": i, "open_loop_duration_s": t}, {})
       for i, t in ((2.0, 0.12), (4.0, 0.2), (6.0, 0.1))],
     *[(f"winding {r:.0f} ohm", {}, {"winding_resistance_ohm": r}) for r in (1.0, 4.0)],
+    *[(f"viscous Csd x{m:g}", {}, {"viscous_nms_per_rad": StageParams().viscous_nms_per_rad * m})
+      for m in (2.0, 3.0)],
+    *[(f"Coulomb Tc x{m:g}", {}, {"friction": replace(
+        StageParams().friction, coulomb_nm=StageParams().friction.coulomb_nm * m)})
+      for m in (0.5, 2.0)],
 ]
 """(label, ProcedureConfig changes, StageParams changes); the defaults are C at 0.3,
 6 A for 200 ms, 2 ohm."""
