@@ -14,7 +14,7 @@ import threading
 import time
 
 from graph_helpers import graph as graph_mod
-from nctf_controller.controller_node import cdr_state
+from nctf_common.cdr import read_current_command, read_stage_state
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 RAW_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
@@ -127,7 +127,6 @@ class StateWatch:
     service responses would starve them."""
 
     def __init__(self, domain: int) -> None:
-        from ballscrew_sim.sim_node import cdr_command
         from nctf_bringup.client import GraphClient
         from nctf_msgs.msg import CurrentCommand, StageState
 
@@ -137,11 +136,11 @@ class StateWatch:
         self.commands: list[int] = []
 
         def on_state(data: bytes) -> None:
-            _, _, k, x, cur, sat, fault, _resets = cdr_state(data)
+            _, _, k, x, cur, sat, fault, _resets = read_stage_state(data)
             self.states.append((k, x, cur, sat, fault))
 
         def on_cmd(data: bytes) -> None:
-            self.commands.append(cdr_command(data)[0])
+            self.commands.append(read_current_command(data)[0])
 
         self._subs = [
             client.node.create_subscription(StageState, "stage/state", on_state, RAW_QOS,

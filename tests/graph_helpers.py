@@ -40,7 +40,7 @@ graph = _graph  # the module, for tests that use more of it
 WS_SRC = REPO / "ros2_ws" / "src"
 REPO_INSTALL = REPO / "ros2_ws" / "install"
 PEERS = Path(__file__).resolve().parent / "ros_peers.py"
-PACKAGES = ("nctf_msgs", "ballscrew_sim", "nctf_controller")
+PACKAGES = ("nctf_msgs", "nctf_common", "ballscrew_sim", "nctf_controller")
 EXECUTABLES = {
     "ballscrew_sim": ("sim_node",),
     "nctf_controller": ("controller_node", "tuner_node"),

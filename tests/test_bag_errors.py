@@ -114,10 +114,10 @@ def test_missing_bag_folder_error_names_the_path(tmp_path):
 
 
 def _state_bag(folder, search=()):
-    from ballscrew_sim.sim_node import cdr_state
     from nctf_bringup.bag.writer import write_bag
+    from nctf_common.cdr import stage_state
 
-    data = [("/stage/state", cdr_state(0, k * 200_000, k, 5e-3, 0, 0.0, False, False, ""))
+    data = [("/stage/state", stage_state(0, k * 200_000, k, 5e-3, 0, 0.0, False, False, ""))
             for k in range(3)]
     write_bag(folder, {"/stage/state": "nctf_msgs/msg/StageState"}, data, search=search)
     return folder

@@ -6,8 +6,8 @@ with the reason, never start on the new simulator's timeline."""
 from __future__ import annotations
 
 import pytest
-from ballscrew_sim.sim_node import cdr_state
 from graph_helpers import in_process_node
+from nctf_common.cdr import stage_state
 from nctf_controller.controller_node import ControllerNode
 from nctf_msgs.srv import GetRun, StartRun
 
@@ -19,7 +19,7 @@ def controller():
 
 
 def feed(node: ControllerNode, k: int, x_m: float = 5e-3) -> None:
-    node._on_state(cdr_state(0, 0, k, x_m, 0, 0.0, False, False, ""))
+    node._on_state(stage_state(0, 0, k, x_m, 0, 0.0, False, False, ""))
 
 
 def start_run(node: ControllerNode, run_id: str, start_index: int) -> StartRun.Response:

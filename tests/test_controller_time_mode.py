@@ -10,8 +10,9 @@ command line is checked without starting anything.
 from __future__ import annotations
 
 import pytest
-from ballscrew_sim.sim_node import SimNode, cdr_state
+from ballscrew_sim.sim_node import SimNode
 from graph_helpers import graph, in_process_node
+from nctf_common.cdr import stage_state
 from nctf_controller.controller_node import ControllerNode
 from nctf_msgs.srv import GetRun, StartRun
 from rclpy.qos import ReliabilityPolicy
@@ -74,7 +75,7 @@ def _open_loop_run(node: ControllerNode, feed: list[tuple], n: int):
                            reference_m=[0.0], n_samples=n, start_index=1)
     assert node._on_start_run(req, StartRun.Response()).success
     for k, x, *resets in feed:
-        node._on_state(cdr_state(0, 0, k, x, 0, 0.0, False, False, "", *resets))
+        node._on_state(stage_state(0, 0, k, x, 0, 0.0, False, False, "", *resets))
     return node._on_get_run(GetRun.Request(run_id="r"), GetRun.Response())
 
 
@@ -125,7 +126,7 @@ def test_simulator_counts_resets_and_friction_changes_in_stage_state():
     # the controller tells a reset from missed samples by reset_count alone, so every
     # service that puts the table at rest must bump it (and skip an index), and nothing
     # else may: the counts seen on stage/state after each call
-    from nctf_controller.controller_node import cdr_state as read_state
+    from nctf_common.cdr import read_stage_state as read_state
     from nctf_msgs.srv import ResetStage, SetFrictionCondition
 
     with in_process_node(SimNode, mode_args("lockstep")) as node:

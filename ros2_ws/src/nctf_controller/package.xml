@@ -14,6 +14,7 @@
 
   <depend>rclpy</depend>
   <depend>nctf_msgs</depend>
+  <depend>nctf_common</depend>
   <depend>rosgraph_msgs</depend>
   <depend>std_msgs</depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -20,31 +20,29 @@ Sample index and sim time never go backwards: a reset moves the table, not the c
 Physical parameters (Table 1, friction, sensors) take effect at the next reset.
 
 The per-sample messages (stage/state, stage/truth) are packed straight into CDR bytes
-and commands are taken as raw CDR (`cdr_*` below, checked against rclpy's serializer in
-tests/test_fast_cdr.py): building and converting rclpy message objects was a third of
-the simulator's time per sample.
+and commands are taken as raw CDR (nctf_common.cdr, shared with the controller).
 """
 
 from __future__ import annotations
 
 import math
 import os
-import signal
 import struct
 import threading
 import time
 
 import rclpy
 from builtin_interfaces.msg import Time
+from nctf_common import cdr
+from nctf_common.node_main import run_node
+from nctf_common.qos import STREAM_QOS, TIME_MODES, control_loop_qos
 from nctf_msgs.msg import CurrentCommand, StageState, StageTruth, TimingStats
 from nctf_msgs.srv import ResetStage, RunUntil, SetFrictionCondition
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
@@ -52,19 +50,6 @@ from .params import StageParams, flat_params, friction_condition, from_flat
 from .plant import BallscrewPlant
 
 NODE_NAME = "ballscrew_sim"
-STREAM_QOS = QoSProfile(depth=25000, reliability=ReliabilityPolicy.RELIABLE)
-"""Reliable, 5 s deep at 5 kHz: a recorder lagging by up to 5 s loses nothing."""
-
-
-def command_qos(lockstep: bool) -> QoSProfile:
-    """The command subscription, one deep: only the newest command matters. Reliable in
-    lockstep (one in flight; a lost one would stall until the resend), best effort in
-    realtime, where a retransmitted command is late anyway (the watchdog ignores stale
-    ones) and retransmission backlogs only delay the fresh ones."""
-    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE if lockstep
-                      else ReliabilityPolicy.BEST_EFFORT)
-
-
 NODE_PARAMS: dict[str, tuple[object, str]] = {
     "time_mode": ("lockstep", "lockstep (deterministic) or realtime (5 kHz wall clock)"),
     "seed": (0, "laser noise seed; the same seed gives the same run"),
@@ -85,47 +70,6 @@ _INT_PARAMS = ("watchdog_samples", "clock_every", "stats_every", "truth_every")
 """Counts in samples, >= 1; read per sample from attributes, refreshed on a change."""
 
 
-def _sec_nsec(t_s: float) -> tuple[int, int]:
-    sec = math.floor(t_s)
-    return int(sec), int(round((t_s - sec) * 1e9)) % 1_000_000_000
-
-
-# -- CDR (little endian, XCDR1 as Fast DDS writes it) -----------------------------------
-# Offsets are from the end of the 4-byte encapsulation header. Header: stamp (int32 sec,
-# uint32 nanosec), frame_id "" (uint32 length 1, NUL), padding to 16.
-_ENCAP = b"\x00\x01\x00\x00"
-_STATE = struct.Struct("<4siIIB3xQI4xdqd??2xI")   # ... fault length, then fault + NUL
-_TRUTH = struct.Struct("<4siIIB3xQ10dI")       # ... friction_condition length, text + NUL
-_CMD_HEAD = struct.Struct("<4siII")             # encapsulation, stamp, frame_id length
-_CMD_TAIL = struct.Struct("<Qd")
-
-
-def cdr_state(sec: int, nsec: int, k: int, pos: float, enc: int, cur: float, sat: bool,
-              limit: bool, fault: str, resets: int = 0) -> bytes:
-    """nctf_msgs/StageState as CDR bytes (resets: its reset_count)."""
-    f = fault.encode()
-    return _STATE.pack(_ENCAP, sec, nsec, 1, 0, k, resets, pos, enc, cur, sat, limit,
-                       len(f) + 1) + f + b"\0"
-
-
-def cdr_truth(sec: int, nsec: int, k: int, values: tuple[float, ...], condition: str
-              ) -> bytes:
-    """nctf_msgs/StageTruth as CDR bytes; values in the order of the .msg's float64s."""
-    c = condition.encode()
-    return _TRUTH.pack(_ENCAP, sec, nsec, 1, 0, k, *values, len(c) + 1) + c + b"\0"
-
-
-def cdr_command(data: bytes) -> tuple[int, float] | None:
-    """(sample_index, current_a) of a CurrentCommand in CDR; None if not little-endian
-    CDR (then the caller deserialises it the slow way)."""
-    if data[1] != 1:
-        return None
-    _, _, _, n = _CMD_HEAD.unpack_from(data)
-    off = 12 + n
-    off += -off % 8
-    return _CMD_TAIL.unpack_from(data, 4 + off)
-
-
 def _trial(params: StageParams) -> None:
     """Raise ValueError if a plant with these (valid, but maybe extreme) parameters cannot
     run: build it, read and step it once at mid travel. Found by fuzzing: e.g. a laser
@@ -137,8 +81,8 @@ def _trial(params: StageParams) -> None:
         plant.step(0.0)
         x = plant.sample()
         # and its messages can be written for a long run (10^9 samples: 2.3 days at 5 kHz)
-        sec, nsec = _sec_nsec(1e9 * params.sample_period_s)
-        cdr_state(sec, nsec, 10**9, x.laser_m, x.encoder_count, x.current_a, x.saturated,
+        sec, nsec = cdr.sec_nsec(1e9 * params.sample_period_s)
+        cdr.stage_state(sec, nsec, 10**9, x.laser_m, x.encoder_count, x.current_a, x.saturated,
                   False, "")
     except (ArithmeticError, ValueError, struct.error) as exc:
         raise ValueError(f"these stage parameters give a plant that cannot run: "
@@ -159,8 +103,8 @@ class SimNode(Node):
         self._params_dirty = False
         self.add_on_set_parameters_callback(self._on_set_parameters)
         mode = self.cfg["time_mode"]
-        if mode not in ("lockstep", "realtime"):
-            raise ValueError(f"time_mode {mode!r}: expected lockstep or realtime")
+        if mode not in TIME_MODES:
+            raise ValueError(f"time_mode {mode!r}: expected {' or '.join(TIME_MODES)}")
         self.lockstep = mode == "lockstep"
 
         self.pub_state = self.create_publisher(StageState, "stage/state", STREAM_QOS)
@@ -170,7 +114,7 @@ class SimNode(Node):
             Clock, "/clock", QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
         self.pub_timing = self.create_publisher(TimingStats, "stage/timing", 10)
         self.create_subscription(CurrentCommand, "stage/current_command", self._on_command,
-                                 command_qos(self.lockstep), raw=True)
+                                 control_loop_qos(mode), raw=True)
         self.create_service(ResetStage, "stage/reset", self._on_reset)
         self.create_service(Trigger, "stage/release", self._on_release)
         self.create_service(RunUntil, "stage/run_until", self._on_run_until)
@@ -260,9 +204,9 @@ class SimNode(Node):
         """stage/state first (the controller waits for it), then the rest."""
         s = self.plant.sample()
         k = self.k
-        sec, nsec = _sec_nsec(k * self.plant.params.sample_period_s)
+        sec, nsec = cdr.sec_nsec(k * self.plant.params.sample_period_s)
         enc = min(max(s.encoder_count, -2**63), 2**63 - 1)  # int64, whatever the plant
-        self.pub_state.publish(cdr_state(sec, nsec, k, s.laser_m, enc, s.current_a,
+        self.pub_state.publish(cdr.stage_state(sec, nsec, k, s.laser_m, enc, s.current_a,
                                          s.saturated, bool(s.fault), s.fault, self._resets))
         self._sent_wall = time.perf_counter()
         if self._publish_truth and k % self._truth_every == 0:
@@ -275,7 +219,7 @@ class SimNode(Node):
     def _truth(self, s, sec: int, nsec: int, k: int) -> bytes:
         p = self.plant.params
         r = p.screw_ratio_m_per_rad
-        return cdr_truth(sec, nsec, k, (
+        return cdr.stage_truth(sec, nsec, k, (
             s.x_m, s.v_m_s, s.theta_rad, s.omega_rad_s, r * s.theta_rad, r * s.omega_rad_s,
             s.friction_nm, p.viscous_nms_per_rad * s.omega_rad_s, s.nut_force_n,
             float(self.plant.z)), self._condition)
@@ -299,11 +243,7 @@ class SimNode(Node):
 
     # -- commands ---------------------------------------------------------------------
     def _command(self, data: bytes) -> tuple[int, float]:
-        got = cdr_command(data)
-        if got is None:
-            msg = deserialize_message(data, CurrentCommand)
-            got = (int(msg.sample_index), msg.current_a)
-        k, current = got
+        k, current = cdr.read_current_command(data)
         if math.isfinite(current):
             return k, current
         self._counters["bad"] += 1
@@ -347,7 +287,7 @@ class SimNode(Node):
                     f"lockstep: no command for sample {self.k} after {waited:.1f} s; "
                     "holding and resending", throttle_duration_sec=5.0)
                 self._publish_sample()
-                sec, nsec = _sec_nsec(self.k * self.plant.params.sample_period_s)
+                sec, nsec = cdr.sec_nsec(self.k * self.plant.params.sample_period_s)
                 self._publish_timing(Time(sec=sec, nanosec=nsec), self.k)
 
     def realtime_tick(self) -> None:
@@ -508,6 +448,8 @@ def spin_realtime(executor, node: SimNode, stop: threading.Event) -> None:
     keeps the event queue from growing without bound on a loaded machine (services
     and commands starved for minutes before). Fallen far behind (>50 ms, e.g. the
     machine stalled), the schedule restarts from now rather than racing to catch up."""
+    if node.lockstep:
+        return  # event-driven: the plain spin serves it
     T = node.plant.params.sample_period_s
     next_t = time.perf_counter() + T
     while rclpy.ok() and not stop.is_set():
@@ -525,38 +467,10 @@ def spin_realtime(executor, node: SimNode, stop: threading.Event) -> None:
 def main(args=None) -> int:
     """Spin on rclpy's EventsExecutor (C++; several times less overhead per callback than
     the SingleThreadedExecutor, which decides the lockstep rate); NCTF_EXECUTOR=single
-    selects the classic one."""
-    # SIGINT/SIGTERM only set a flag, read by the loops between callbacks; the node is
-    # torn down before the context (rclpy's own handler shut the context down under a
-    # running callback, whose publish then failed with a [FATAL] log)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    executor = (SingleThreadedExecutor() if os.environ.get("NCTF_EXECUTOR") == "single"
-                else EventsExecutor())
-    try:
-        node = SimNode()
-        executor.add_node(node)
-        if not node.lockstep:
-            spin_realtime(executor, node, stop)
-        while rclpy.ok() and not stop.is_set():  # EventsExecutor.spin() misses SIGINT
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass  # SIGINT / SIGTERM: a normal way to stop
-    except Exception:
-        if rclpy.ok():
-            raise
-        # a callback that was running when SIGINT shut the context down failed to
-        # publish: part of stopping, not an error
-    finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second SIGINT (ros2 launch)
-        executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    selects the classic one. Realtime runs its 5 kHz tick loop in the same thread."""
+    single = os.environ.get("NCTF_EXECUTOR") == "single"
+    return run_node(SimNode, SingleThreadedExecutor if single else EventsExecutor, args,
+                    spin_once_loop=not single, run_first=spin_realtime)
 
 
 if __name__ == "__main__":

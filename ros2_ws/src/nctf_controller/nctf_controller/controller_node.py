@@ -7,8 +7,7 @@ the NCT is loaded by service. Runs armed by the tuner (controller/start_run) are
 stepped through nctf_controller.runs.Run and fetched with controller/get_run.
 
 Per sample the state is taken as raw CDR and the command and controller/state are packed
-straight into CDR (`cdr_*` below, checked against rclpy's serializer in
-tests/test_fast_cdr.py): rclpy message objects cost more than the control law itself.
+straight into CDR (nctf_common.cdr, shared with the simulator).
 A stage sample index that goes back (the simulator restarted) or a new reset_count (a
 stage reset) ends a run with a fault that says so; an index that jumps without a reset is
 samples this controller missed (realtime), held in the run's trace and counted.
@@ -18,37 +17,27 @@ from __future__ import annotations
 
 import math
 import os
-import struct
 import threading
 import time
 
 import numpy as np
 import rclpy
+from nctf_common import cdr
+from nctf_common.node_main import run_node
+from nctf_common.qos import STREAM_QOS, TIME_MODES, control_loop_qos
 from nctf_msgs.msg import ControllerState, CurrentCommand, PositionReference, StageState
 from nctf_msgs.srv import GetRun, LoadNct, SetControllerMode, StartRun
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 
 from .control_law import IDLE, MODES, NCTF, OPEN_LOOP, P_NCTF, PID, ControllerCore
 from .nct import Nct
-from .node_main import run_node
 from .runs import Run, RunSpec
 from .stage import ControlSetup
 
 NODE_NAME = "nctf_controller"
-STREAM_QOS = QoSProfile(depth=25000, reliability=ReliabilityPolicy.RELIABLE)
-"""Reliable, 5 s deep at 5 kHz: a recorder lagging by up to 5 s loses nothing."""
-STATE_RELIABILITY = {"lockstep": ReliabilityPolicy.RELIABLE,
-                     "realtime": ReliabilityPolicy.BEST_EFFORT}
-"""stage/state subscription per time mode, one deep: only the newest sample matters.
-Reliable for lockstep (one sample in flight; a lost one would wait for the simulator's
-resend). Best effort for realtime: a reliable reader that fell behind (a restarted
-controller on a loaded machine) was sent the backlog and answered samples seconds old,
-which the simulator's watchdog rightly ignores; a best-effort one answers the newest."""
 SAMPLE_PERIOD_S = 2e-4
 MAX_TRACES = 8  # finished run traces kept for get_run
 
@@ -74,46 +63,6 @@ PARAMS: dict[str, tuple[object, str, FloatingPointRange | None]] = {
 READ_ONLY = ("time_mode",)
 
 
-# -- CDR (little endian, XCDR1 as Fast DDS writes it) -----------------------------------
-_ENCAP = b"\x00\x01\x00\x00"
-_HEAD = struct.Struct("<4siII")            # encapsulation, stamp sec/nanosec, frame_id len
-_STATE_BODY = struct.Struct("<QI4xdqd??2xI")  # after the header: sample_index ... fault len
-_CMD = struct.Struct("<4siIIB3xQd")
-_CS_HEAD = struct.Struct("<4siIIB3xQI")    # ..., sample_index, mode length
-_CS_BODY = struct.Struct("<10d?7x2d")
-
-
-def cdr_state(data: bytes) -> tuple:
-    """(sec, nsec, sample_index, position_m, current_a, saturated, fault, reset_count) of
-    a StageState in CDR bytes."""
-    if data[1] != 1:  # not little endian: the slow, general way
-        m = deserialize_message(data, StageState)
-        return (m.header.stamp.sec, m.header.stamp.nanosec, m.sample_index, m.position_m,
-                m.current_a, m.amplifier_saturated, m.fault, m.reset_count)
-    _, sec, nsec, n = _HEAD.unpack_from(data)
-    off = 12 + n
-    off += -off % 8
-    k, resets, pos, _enc, cur, sat, _lim, nf = _STATE_BODY.unpack_from(data, 4 + off)
-    o = 4 + off + _STATE_BODY.size
-    fault = data[o:o + nf - 1].decode(errors="replace") if nf > 1 else ""
-    return sec, nsec, k, pos, cur, sat, fault, resets
-
-
-def cdr_command(sec: int, nsec: int, k: int, current_a: float) -> bytes:
-    """nctf_msgs/CurrentCommand as CDR bytes."""
-    return _CMD.pack(_ENCAP, sec, nsec, 1, 0, k, current_a)
-
-
-def cdr_controller_state(sec: int, nsec: int, k: int, mode: str, values: tuple[float, ...],
-                         frozen: bool, kp: float, ki: float) -> bytes:
-    """nctf_msgs/ControllerState as CDR bytes; values: reference, position, error,
-    error_rate, nct_rate, up, uo, ui, u, command (the .msg's order)."""
-    m = mode.encode() + b"\0"
-    head = _CS_HEAD.pack(_ENCAP, sec, nsec, 1, 0, k, len(m)) + m
-    head += b"\0" * (-(len(head) - 4) % 8)
-    return head + _CS_BODY.pack(*values, frozen, kp, ki)
-
-
 class ControllerNode(Node):
     """Wiring only: the per-sample work is ControllerCore.step and Run.record."""
 
@@ -126,9 +75,8 @@ class ControllerNode(Node):
             self.declare_parameter(name, default, d)
         self.cfg = {n: self.get_parameter(n).value for n in PARAMS}
         time_mode = self.cfg["time_mode"]
-        if time_mode not in STATE_RELIABILITY:
-            raise ValueError(f"time_mode {time_mode!r}: expected "
-                             f"{' or '.join(STATE_RELIABILITY)}")
+        if time_mode not in TIME_MODES:
+            raise ValueError(f"time_mode {time_mode!r}: expected {' or '.join(TIME_MODES)}")
         self.missed_samples = 0  # realtime: stage samples never received, since start-up
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -153,7 +101,7 @@ class ControllerNode(Node):
         self.pub_state = self.create_publisher(ControllerState, "controller/state", STREAM_QOS)
         self.create_subscription(
             StageState, "stage/state", self._on_state,
-            QoSProfile(depth=1, reliability=STATE_RELIABILITY[time_mode]), raw=True)
+            control_loop_qos(time_mode), raw=True)
         self.create_subscription(PositionReference, "reference", self._on_reference, 10)
         self.create_service(SetControllerMode, "controller/set_mode", self._on_set_mode)
         self.create_service(LoadNct, "controller/load_nct", self._on_load_nct)
@@ -163,7 +111,7 @@ class ControllerNode(Node):
 
     # -- per sample -----------------------------------------------------------------
     def _on_state(self, data: bytes) -> None:
-        sec, nsec, k, x, current, saturated, fault, resets = cdr_state(data)
+        sec, nsec, k, x, current, saturated, fault, resets = cdr.read_stage_state(data)
         with self._lock:
             self.last_sample_wall = time.monotonic()
             if not self._stage_seen:
@@ -171,7 +119,7 @@ class ControllerNode(Node):
                 self.get_logger().info(
                     f"first stage sample: {k} (table at {x * 1e3:.3f} mm); answering each")
             if k == self.last_k:  # the stage resent a sample: answer again, do not step
-                self.pub_cmd.publish(cdr_command(sec, nsec, k, self.last_cmd))
+                self.pub_cmd.publish(cdr.current_command(sec, nsec, k, self.last_cmd))
                 return
             restarted = 0 <= k < self.last_k  # the simulator's index never goes back
             if restarted and self.armed is not None:
@@ -205,7 +153,7 @@ class ControllerNode(Node):
                                         throttle_duration_sec=1.0)
                 u = 0.0
             self.last_k, self.last_cmd, self.last_resets = k, u, resets
-            self.pub_cmd.publish(cdr_command(sec, nsec, k, u))
+            self.pub_cmd.publish(cdr.current_command(sec, nsec, k, u))
             if run is not None:
                 run.record(x, ref, u, current, saturated, self.core.state().frozen, fault)
                 if run.done:
@@ -235,7 +183,7 @@ class ControllerNode(Node):
                        u: float) -> None:
         c = self.core.state()
         opts = (self.run.spec.setup if self.run is not None else self.setup).options
-        self.pub_state.publish(cdr_controller_state(
+        self.pub_state.publish(cdr.controller_state(
             sec, nsec, k, c.mode,
             (ref, x, c.e, c.e_rate, c.nct_rate, c.up, c.uo, c.ui, c.uo + c.ui, u),
             c.frozen, float(opts.get("kp", 0.0)), float(opts.get("ki", 0.0))))

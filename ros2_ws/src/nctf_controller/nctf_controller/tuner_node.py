@@ -18,6 +18,7 @@ from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
+from nctf_common.node_main import run_node
 from nctf_msgs.msg import Progress
 from nctf_msgs.srv import (
     CheckStabilityLimit,
@@ -41,7 +42,6 @@ from rclpy.node import Node
 from . import experiments as ex
 from .design import Compensator, design_compensators, zeta_prac
 from .nct import Nct
-from .node_main import run_node
 from .procedure import (
     ProcedureConfig,
     paper_table,

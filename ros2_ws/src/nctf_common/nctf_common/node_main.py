@@ -1,4 +1,4 @@
-"""One `main()` body for this package's nodes: init, spin, clean stop on SIGINT/SIGTERM."""
+"""One `main()` body for the project's nodes: init, spin, clean stop on SIGINT/SIGTERM."""
 
 from __future__ import annotations
 
@@ -12,8 +12,14 @@ from rclpy.signals import SignalHandlerOptions
 
 
 def run_node(make_node: Callable[[], object], make_executor: Callable[[], Executor],
-             args=None, spin_once_loop: bool = False) -> int:
+             args=None, spin_once_loop: bool = False,
+             run_first: Callable[[Executor, object, threading.Event], None] | None = None
+             ) -> int:
     """Run a node until SIGINT/SIGTERM; exit code 0 for those normal stops.
+
+    run_first(executor, node, stop): a loop of the node's own that spins the executor
+    until `stop` is set or the context ends (the simulator's realtime ticks), run before
+    the plain spin.
 
     spin_once_loop: spin with spin_once(0.1) in a loop, for rclpy's EventsExecutor whose
     spin() does not return on SIGINT. The signal then only sets a flag that the loop
@@ -37,6 +43,8 @@ def run_node(make_node: Callable[[], object], make_executor: Callable[[], Execut
     try:
         node = make_node()
         executor.add_node(node)
+        if run_first is not None:
+            run_first(executor, node, stop)
         if spin_once_loop:
             while rclpy.ok() and not stop.is_set():
                 executor.spin_once(timeout_sec=0.1)

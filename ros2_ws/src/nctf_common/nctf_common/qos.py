@@ -1,0 +1,27 @@
+"""QoS of the control loop and of the recorded per-sample streams, for both ends."""
+
+from __future__ import annotations
+
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+STREAM_QOS = QoSProfile(depth=25000, reliability=ReliabilityPolicy.RELIABLE)
+"""Publishers of the per-sample topics: reliable, 5 s deep at 5 kHz, so that a recorder
+lagging by up to 5 s loses nothing."""
+
+TIME_MODES = ("lockstep", "realtime")
+
+
+def control_loop_qos(time_mode: str) -> QoSProfile:
+    """The two subscriptions that close the loop (the controller's stage/state, the
+    simulator's stage/current_command), one deep: only the newest message matters.
+
+    lockstep: reliable (one message in flight; a lost one would stall the stage until
+    the simulator's resend). realtime: best effort. A reliable reader that fell behind (a
+    restarted controller on a loaded machine) was sent the backlog and answered samples
+    seconds old, which the simulator's watchdog rightly ignores; a retransmitted command
+    is late anyway. Best effort delivers the newest.
+    """
+    if time_mode not in TIME_MODES:
+        raise ValueError(f"time_mode {time_mode!r}: expected {' or '.join(TIME_MODES)}")
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE
+                      if time_mode == "lockstep" else ReliabilityPolicy.BEST_EFFORT)
