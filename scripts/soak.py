@@ -50,6 +50,53 @@ def sample_index(data: bytes) -> int:
     return int.from_bytes(data[4 + off:12 + off], "little")
 
 
+class StageClock:
+    """The stage's /clock and stage/timing as heard by a client of its own, remade from a
+    new participant when it hears no /clock for `silence_s` of wall time: the lost-path
+    mode of docs/faults.md (a participant that hears nothing from the graph while a new
+    one does) once left the soak waiting for /clock without end. After `tries` new
+    participants without a /clock it gives up with TimeoutError (the stage has stopped)."""
+
+    def __init__(self, domain: int, silence_s: float = 15.0, tries: int = 3) -> None:
+        self.domain, self.silence_s, self.tries = domain, silence_s, tries
+        self.t: float | None = None  # newest stage time heard [s]
+        self.timing: list = []
+        self.renewals = 0
+        self._open()
+
+    def _open(self) -> None:
+        from nctf_bringup.client import GraphClient
+        from nctf_msgs.msg import TimingStats
+        from rosgraph_msgs.msg import Clock
+
+        self.client = GraphClient(self.domain)
+        self.client.subscribe(Clock, "/clock", self._on_clock, depth=10)
+        self.client.subscribe(TimingStats, "stage/timing", self.timing.append, 100)
+        self._heard_wall = time.monotonic()
+
+    def _on_clock(self, m) -> None:
+        self.t = m.clock.sec + m.clock.nanosec * 1e-9
+        self._heard_wall = time.monotonic()
+
+    def poll(self, timeout_s: float) -> None:
+        """Serve this client's callbacks for up to timeout_s; renew it if silent."""
+        self.client.executor.spin_once(timeout_sec=timeout_s)
+        if time.monotonic() - self._heard_wall <= self.silence_s:
+            return
+        if self.renewals >= self.tries:
+            raise TimeoutError(f"no /clock for {self.silence_s:.0f} s on each of "
+                               f"{self.renewals + 1} participants (stage time "
+                               f"{self.t if self.t is not None else 'never heard'})")
+        self.renewals += 1
+        print(f"soak: no /clock for {self.silence_s:.0f} s; listening from a new "
+              "participant", file=sys.stderr, flush=True)
+        self.client.close()
+        self._open()
+
+    def close(self) -> None:
+        self.client.close()
+
+
 def check_bag(bag: Path) -> dict:
     from nctf_bringup.bag.reader import BagReader
 
@@ -107,9 +154,8 @@ def main() -> int:
 
     import rclpy  # noqa: F401  (the ROS environment must be sourced)
     from nctf_bringup.client import GraphClient
-    from nctf_msgs.msg import PositionReference, TimingStats
+    from nctf_msgs.msg import PositionReference
     from nctf_msgs.srv import LoadNct, SetControllerMode, StartRecording, StopRecording
-    from rosgraph_msgs.msg import Clock
 
     report: dict = {"stage_seconds": args.stage_seconds}
     with Graph("auto", nodes=("sim", "controller", "tuner", "recorder"),
@@ -117,6 +163,7 @@ def main() -> int:
                ready_timeout_s=120) as g:
         pids = {p.spec.key: p.pid for p in g.procs}
         client = GraphClient(g.domain)
+        clock = StageClock(g.domain)
         try:
             client.call(LoadNct, "controller/load_nct", LoadNct.Request(
                 error_m=[1e-3], error_rate_m_s=[0.505], alpha_per_s=505.0), 30)
@@ -127,24 +174,18 @@ def main() -> int:
                 mode="nctf", set_gains=True, kp_a_s_per_m=962.0, ki_a_per_m=1.27e5,
                 antiwindup=True), 30)
             assert res.success, res.message
-            now = {"t": None}
-            timing: list[TimingStats] = []
             pub = client.node.create_publisher(PositionReference, "reference", 10)
-            client.subscribe(Clock, "/clock",
-                             lambda m: now.__setitem__("t", m.clock.sec + m.clock.nanosec * 1e-9),
-                             depth=10)
-            client.subscribe(TimingStats, "stage/timing", timing.append, 100)
             t0_wall = time.monotonic()
-            while now["t"] is None:
-                client.executor.spin_once(timeout_sec=0.05)
-            t_start = now["t"]
+            while clock.t is None:
+                clock.poll(0.05)
+            t_start = clock.t
             x0 = 10e-3  # the simulator's initial position
             steps = 0
             rss_start = None
             last_print = 0.0
             while True:
-                client.executor.spin_once(timeout_sec=0.02)
-                t = now["t"] - t_start
+                clock.poll(0.02)
+                t = clock.t - t_start
                 if t >= args.stage_seconds:
                     break
                 n = int(t / args.step_s)
@@ -164,12 +205,14 @@ def main() -> int:
             stop = client.call(StopRecording, "recorder/stop",
                                StopRecording.Request(bag_path=str(bag)), 120)
             assert stop.success, stop.message
-            report.update(wall_s=wall, real_time_factor=(now["t"] - t_start) / wall,
+            report.update(wall_s=wall, real_time_factor=(clock.t - t_start) / wall,
+                          clock_renewals=clock.renewals,
                           steps=steps, rss_start_kb=rss_start, rss_end_kb=rss_end,
                           recorder_stop=stop.message, bag_message_count=stop.message_count,
-                          sim_samples=timing[-1].samples if timing else None,
+                          sim_samples=clock.timing[-1].samples if clock.timing else None,
                           alive=g.alive())
         finally:
+            clock.close()
             client.close()
     report["bag"] = check_bag(bag)
     size = sum(f.stat().st_size for f in bag.iterdir())

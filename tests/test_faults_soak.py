@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -21,7 +22,9 @@ SOAK = Path(__file__).resolve().parents[1] / "scripts" / "soak.py"
 
 def test_short_soak_records_every_message_with_flat_memory(tmp_path):
     out = subprocess.run(
-        ["timeout", "-s", "KILL", "400", sys.executable, str(SOAK), "--stage-seconds", "20",
+        # SIGINT first, so that soak.py stops its graph; SIGKILL only 30 s later
+        ["timeout", "-s", "INT", "-k", "30", "400", sys.executable, str(SOAK),
+         "--stage-seconds", "20",
          "--out", str(tmp_path), "--json"],
         capture_output=True, text=True, timeout=420, start_new_session=True,
         stdin=subprocess.DEVNULL)
@@ -44,3 +47,27 @@ def test_short_soak_records_every_message_with_flat_memory(tmp_path):
     assert 0.8 < rep["size_ratio"] < 1.25, rep["size_ratio"]
     for key, start in rep["rss_start_kb"].items():
         assert rep["rss_end_kb"][key] - start < 30 * 1024, (key, start, rep["rss_end_kb"])
+
+
+def test_soak_clock_listener_renews_its_participant_then_says_the_stage_is_silent():
+    # nothing publishes /clock on a private domain: each silent stretch gets a new
+    # participant, and after `tries` of them the soak fails with the reason (it once
+    # waited for /clock without end, until the test's timeout killed it)
+    import importlib.util
+
+    from graph_helpers import domain_id
+
+    spec = importlib.util.spec_from_file_location("soak", SOAK)
+    soak = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(soak)
+    with domain_id() as dom:
+        clock = soak.StageClock(dom, silence_s=0.3, tries=2)
+        try:
+            with pytest.raises(TimeoutError, match="no /clock .* on each of 3 participants "
+                                                   r"\(stage time never heard\)"):
+                end = time.monotonic() + 30
+                while time.monotonic() < end:
+                    clock.poll(0.05)
+            assert clock.renewals == 2
+        finally:
+            clock.close()
