@@ -82,8 +82,8 @@ def _trial(params: StageParams) -> None:
         x = plant.sample()
         # and its messages can be written for a long run (10^9 samples: 2.3 days at 5 kHz)
         sec, nsec = cdr.sec_nsec(1e9 * params.sample_period_s)
-        cdr.stage_state(sec, nsec, 10**9, x.laser_m, x.encoder_count, x.current_a, x.saturated,
-                  False, "")
+        cdr.stage_state(sec, nsec, 10**9, x.laser_m, x.encoder_count, x.current_a,
+                        x.saturated, False, "")
     except (ArithmeticError, ValueError, struct.error) as exc:
         raise ValueError(f"these stage parameters give a plant that cannot run: "
                          f"{exc or repr(exc)}") from exc
