@@ -46,11 +46,13 @@ rclpy.spin(n)
 SUBSCRIBER = """
 import sys, time, rclpy
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import UInt64
 rclpy.init()
 n = Node("probe_sub")
 got = []
-n.create_subscription(UInt64, "probe", got.append, 10)
+n.create_subscription(UInt64, "probe", got.append, QoSProfile(depth=int(sys.argv[3]),
+    reliability=ReliabilityPolicy[sys.argv[4]]))
 t0 = time.monotonic()
 while time.monotonic() - t0 < float(sys.argv[1]):
     rclpy.spin_once(n, timeout_sec=0.05)
@@ -86,7 +88,11 @@ def main() -> int:
     ap.add_argument("--listen-s", type=float, default=10.0,
                     help="how long the replacement listens")
     ap.add_argument("--domain", type=int, default=176, help="ROS_DOMAIN_ID to use")
+    ap.add_argument("--best-effort", action="store_true",
+                    help="subscribers best effort, one deep (the realtime controller's "
+                         "stage/state); default reliable, ten deep")
     args = ap.parse_args()
+    reader = ("1", "BEST_EFFORT") if args.best_effort else ("10", "RELIABLE")
     os.environ["ROS_DOMAIN_ID"] = str(args.domain)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     pub = spawn(PUBLISHER, str(args.depth))
@@ -95,10 +101,11 @@ def main() -> int:
     try:
         time.sleep(2.0)
         for i in range(args.runs):
-            held = spawn(SUBSCRIBER, str(args.hold_s + 60), "hold")
+            held = spawn(SUBSCRIBER, str(args.hold_s + 60), "hold", *reader)
             time.sleep(args.hold_s)
             stop(held, signal.SIGKILL)
-            new = spawn(SUBSCRIBER, str(args.listen_s), "first", out=subprocess.PIPE)
+            new = spawn(SUBSCRIBER, str(args.listen_s), "first", *reader,
+                        out=subprocess.PIPE)
             try:
                 line = new.communicate(timeout=args.listen_s + 30)[0].strip()
             except subprocess.TimeoutExpired:
@@ -112,8 +119,8 @@ def main() -> int:
     finally:
         stop(pub)
     firsts.sort()
-    print(f"depth {args.depth}: {silent} of {args.runs} replacements heard nothing in "
-          f"{args.listen_s:g} s; the others' first message after "
+    print(f"depth {args.depth}, {reader[1].lower()} readers: {silent} of {args.runs} "
+          f"replacements heard nothing in {args.listen_s:g} s; the others' first message after "
           + (f"{firsts[0]:.2f} to {firsts[-1]:.2f} s (median {firsts[len(firsts) // 2]:.2f})"
              if firsts else "-"))
     return 0
