@@ -55,3 +55,15 @@ def test_a_run_armed_without_a_restart_starts_at_its_index_and_completes(control
     res = get_run(controller, "r2")
     assert res.done and res.fault == "" and res.samples_done == 50
     assert res.start_index == 1010
+
+
+def test_a_controller_that_hears_no_stage_says_so_once(controller):
+    # the restarted controller of docs/faults.md heard no stage/state and logged only "up"
+    msg = controller.warn_if_no_stage()
+    assert msg is not None and "no stage/state sample" in msg and "ROS_DOMAIN_ID" in msg
+    assert controller._no_stage_timer.is_canceled()  # once
+
+
+def test_a_controller_that_heard_the_stage_does_not_warn(controller):
+    feed(controller, 0)
+    assert controller.warn_if_no_stage() is None

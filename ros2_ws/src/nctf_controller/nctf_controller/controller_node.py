@@ -39,6 +39,8 @@ from .stage import ControlSetup
 
 NODE_NAME = "nctf_controller"
 SAMPLE_PERIOD_S = 2e-4
+NO_STAGE_WARN_S = 10.0
+"""Wall time after start-up at which a controller that has heard no stage sample says so."""
 MAX_TRACES = 8  # finished run traces kept for get_run
 
 _GAIN = FloatingPointRange(from_value=0.0, to_value=1e9, step=0.0)
@@ -107,7 +109,21 @@ class ControllerNode(Node):
         self.create_service(LoadNct, "controller/load_nct", self._on_load_nct)
         self.create_service(StartRun, "controller/start_run", self._on_start_run)
         self.create_service(GetRun, "controller/get_run", self._on_get_run)
+        self._no_stage_timer = self.create_timer(NO_STAGE_WARN_S, self.warn_if_no_stage)
         self.get_logger().info("nctf_controller up: mode idle, no NCT loaded")
+
+    def warn_if_no_stage(self) -> str | None:
+        """Once, NO_STAGE_WARN_S after start-up: the warning (also returned) if no stage
+        sample has come. A restarted controller that heard nothing from the simulator
+        (docs/faults.md) used to log only that it was up."""
+        self._no_stage_timer.cancel()
+        if self._stage_seen:
+            return None
+        msg = (f"no stage/state sample {NO_STAGE_WARN_S:.0f} s after start-up: the "
+               "simulator is not running on this ROS_DOMAIN_ID, is held (lockstep, between "
+               "runs), or its samples do not reach this node")
+        self.get_logger().warn(msg)
+        return msg
 
     # -- per sample -----------------------------------------------------------------
     def _on_state(self, data: bytes) -> None:
