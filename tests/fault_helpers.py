@@ -96,20 +96,30 @@ def spin_until(client, cond, timeout_s: float, what: str) -> None:
         client.executor.spin_once(timeout_sec=0.01)
 
 
-def wait_controller_mode(client, mode: str, timeout_s: float = 90.0) -> None:
-    """Return once controller/state reports `mode` (a tuner run is going, not just asked
-    for). Best effort and shallow, so this watcher never holds the controller back."""
-    from nctf_msgs.msg import ControllerState
+class ControllerModes:
+    """The modes controller/state reports, seen by a best-effort, shallow subscription (so
+    this watcher never holds the controller back). Made before the run it watches: it
+    returns once a first controller/state has arrived, so a run of a few seconds cannot
+    come and go before the path is up (a subscription made after the run had started
+    once waited 90 s for a 3 s open-loop run that had already ended)."""
 
-    seen = threading.Event()
-    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
-    sub = client.node.create_subscription(
-        ControllerState, "controller/state",
-        lambda m: seen.set() if m.mode == mode else None, qos)
-    try:
-        spin_until(client, seen.is_set, timeout_s, f"controller/state with mode {mode!r}")
-    finally:
-        client.node.destroy_subscription(sub)
+    def __init__(self, client, heard_within_s: float = 60.0) -> None:
+        from nctf_msgs.msg import ControllerState
+
+        self.client, self.modes = client, set()
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self._sub = client.node.create_subscription(
+            ControllerState, "controller/state", lambda m: self.modes.add(m.mode), qos)
+        spin_until(client, lambda: bool(self.modes), heard_within_s, "a first controller/state")
+
+    def wait(self, mode: str, timeout_s: float = 90.0) -> None:
+        """Return once controller/state has reported `mode` (a tuner run is going, not
+        just asked for)."""
+        spin_until(self.client, lambda: mode in self.modes, timeout_s,
+                   f"controller/state with mode {mode!r}")
+
+    def close(self) -> None:
+        self.client.node.destroy_subscription(self._sub)
 
 
 def wait_service(client, srv_type, name: str, timeout_s: float = 60.0) -> None:

@@ -18,12 +18,12 @@ import time
 
 import pytest
 from fault_helpers import (
+    ControllerModes,
     StateWatch,
     kill,
     open_loop_in_background,
     proc,
     restart,
-    wait_controller_mode,
     wait_service,
 )
 from graph_helpers import Graph
@@ -199,8 +199,10 @@ def test_simulator_restart_fails_the_running_experiment_clearly_and_the_next_one
     with Graph("auto", nodes=("sim", "controller", "tuner"), time_mode="lockstep") as g:
         client = GraphClient(g.domain)
         try:
+            modes = ControllerModes(client)
             th, out = open_loop_in_background(g.domain, record_s=20.0)
-            wait_controller_mode(client, "open_loop")  # the run is going
+            modes.wait("open_loop")  # the run is going
+            modes.close()
             kill(g, "sim")
             restart(g, "sim")
             th.join(timeout=150)
@@ -241,8 +243,10 @@ def test_tuner_killed_mid_run_leaves_the_lockstep_stage_held_after_the_run_until
 
         th = None
         try:
+            modes = ControllerModes(client)  # before the run: it lasts about 3 s
             th, out = open_loop_in_background(g.domain, record_s=3.0, call_timeout_s=20.0)
-            wait_controller_mode(client, "open_loop")  # the run is going
+            modes.wait("open_loop")  # the run is going
+            modes.close()
             kill(g, "tuner")
             # the run's first sample: the one after the tuner's reset (the simulator logs it)
             k_start = int(re.findall(r"sample (\d+) \(held\)",

@@ -19,7 +19,7 @@ import random
 import time
 
 import pytest
-from fault_helpers import StateWatch, open_loop_in_background, wait_controller_mode
+from fault_helpers import ControllerModes, StateWatch, open_loop_in_background
 from graph_helpers import Graph, ros_env
 from nctf_bringup.client import GraphClient
 from nctf_msgs.msg import ControllerState
@@ -115,6 +115,7 @@ def test_unsafe_requests_are_refused_with_a_reason_and_leave_the_stage_idle(
 
 def test_a_second_experiment_while_one_runs_is_refused_naming_the_first(graph):
     g, client = graph
+    modes = ControllerModes(client)  # before the run: it lasts about 3 s
     th, out = open_loop_in_background(g.domain, record_s=3.0)
     try:
         res = client.call(RunStep, "tuner/run_step",
@@ -123,12 +124,13 @@ def test_a_second_experiment_while_one_runs_is_refused_naming_the_first(graph):
         assert "busy" in res.message and "run_open_loop" in res.message, res.message
         # the tuner arms its run after "started" (reset first: 250 ms once in CI, and a
         # run armed in between was taken and the experiment refused); wait for it to go
-        wait_controller_mode(client, "open_loop")
+        modes.wait("open_loop")
         res = client.call(StartRun, "controller/start_run", StartRun.Request(
             run_id="intruder", mode="idle", reference_index=[0], reference_m=[5e-3],
             n_samples=10, start_index=-1), 30)
         assert not res.success and "another run" in res.message, res.message
     finally:
+        modes.close()
         th.join(timeout=150)
     assert out["res"].success, out["res"].message
     assert_idle_and_safe(g, client)
