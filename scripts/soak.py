@@ -42,14 +42,6 @@ def rss_kb(pid: int) -> int:
     return -1
 
 
-def sample_index(data: bytes) -> int:
-    """sample_index of the per-sample messages: header (stamp, frame_id "") then uint64."""
-    n = int.from_bytes(data[12:16], "little")
-    off = 12 + n
-    off += -off % 8
-    return int.from_bytes(data[4 + off:12 + off], "little")
-
-
 class StageClock:
     """The stage's /clock and stage/timing as heard by a client of its own, remade from a
     new participant when it hears no /clock for `silence_s` of wall time: the lost-path
@@ -99,6 +91,7 @@ class StageClock:
 
 def check_bag(bag: Path) -> dict:
     from nctf_bringup.bag.reader import BagReader
+    from nctf_common.cdr import sample_index
 
     r = BagReader(bag)
     out = {"problems": r.problems, "topics": {}}

@@ -207,7 +207,8 @@ class SimNode(Node):
         sec, nsec = cdr.sec_nsec(k * self.plant.params.sample_period_s)
         enc = min(max(s.encoder_count, -2**63), 2**63 - 1)  # int64, whatever the plant
         self.pub_state.publish(cdr.stage_state(sec, nsec, k, s.laser_m, enc, s.current_a,
-                                         s.saturated, bool(s.fault), s.fault, self._resets))
+                                               s.saturated, bool(s.fault), s.fault,
+                                               self._resets))
         self._sent_wall = time.perf_counter()
         if self._publish_truth and k % self._truth_every == 0:
             self.pub_truth.publish(self._truth(s, sec, nsec, k))

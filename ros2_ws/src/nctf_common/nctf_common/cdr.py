@@ -41,6 +41,12 @@ def _body(data: bytes) -> int:
     return 4 + off + (-off % 8)
 
 
+def sample_index(data: bytes) -> int:
+    """The uint64 sample_index that follows the header in every per-sample message
+    (StageState, StageTruth, CurrentCommand, ControllerState), little-endian CDR."""
+    return struct.unpack_from("<Q", data, _body(data))[0]
+
+
 def _little_endian(data: bytes) -> bool:
     return data[1] == 1
 
