@@ -29,7 +29,6 @@ def measure(time_mode: str, seconds: float, executor: str) -> list[TimingStats]:
     with Graph("auto", nodes=("sim", "controller"), time_mode=time_mode,
                extra_env={"NCTF_EXECUTOR": executor}) as graph:
         os.environ["ROS_DOMAIN_ID"] = str(graph.domain)
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         rclpy.init()
         node = rclpy.create_node("bench_graph")
         try:

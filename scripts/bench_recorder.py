@@ -79,7 +79,7 @@ def _stop(proc: subprocess.Popen) -> None:
 def bench_node(samples: int, rate: float, domain: int, tmp: Path) -> None:
     from nctf_bringup.bag.reader import BagReader
 
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))  # discovery as scripts/env.sh set it
     lib = REPO / "ros2_ws" / "install" / "nctf_bringup" / "lib" / "nctf_bringup"
     bag = tmp / f"node_{int(rate)}"
     rec = _start([str(lib / "recorder_node")], env, tmp / f"rec_{int(rate)}.log")

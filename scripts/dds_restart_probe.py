@@ -1,20 +1,21 @@
 #!/usr/bin/env python3
-"""How long a subscriber that replaces a SIGKILLed one takes to hear a 5 kHz publisher:
-the situation of the restarted controller and of the tests' new clients, reduced to two
-small processes, for the lost-path mode of docs/faults.md.
+"""How long a subscriber that replaces a SIGKILLed one takes to hear a 5 kHz publisher,
+and what subscribers that stay up beside it hear meanwhile: the situation of the
+restarted controller and of the tests' clients, reduced to small processes, for the
+lost-path mode of docs/faults.md.
 
     source scripts/env.sh
-    python scripts/dds_restart_probe.py --depth 25000 --runs 20     # STREAM_QOS's depth
-    python scripts/dds_restart_probe.py --depth 100 --runs 20
+    python scripts/dds_restart_probe.py --runs 30 --observers 2      # STREAM_QOS's depth
+    python scripts/dds_restart_probe.py --runs 30 --observers 2 --depth 25000
 
-One publisher (std_msgs/UInt64 at 5 kHz, reliable, KEEP_LAST --depth) runs throughout.
-Each run starts a subscriber, lets it hear the stream for --hold-s, SIGKILLs it, and at
-once starts a new one (it gets the same participant id, so the same ports), which listens
-up to --listen-s for its first message. Prints each replacement's time to its first
-message and how many heard nothing. So far it has not reproduced a replacement that hears
-nothing for good (docs/faults.md has the runs); it measures the discovery delay a
-replacement sees. Every process runs in its own session on --domain (localhost
-discovery) and is stopped by PID.
+One publisher (std_msgs/UInt64 at 5 kHz, reliable, KEEP_LAST --depth) runs throughout,
+and --observers subscribers listen throughout, each reporting every gap longer than
+--gap-s between the messages it heard. Each run starts a subscriber, lets it hear the
+stream for --hold-s, SIGKILLs it, and at once starts a new one (it gets the same
+participant id, so the same ports), which listens up to --listen-s for its first message.
+Prints each replacement's time to its first message, how many heard nothing, and the
+observers' gaps. Every process runs in its own session on --domain, with the discovery
+scripts/env.sh set up (NCTF_DISCOVERY), and is stopped by PID.
 """
 
 from __future__ import annotations
@@ -64,6 +65,31 @@ else:
 """
 
 
+OBSERVER = """
+import signal, sys, time, rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import UInt64
+rclpy.init()
+n = Node("probe_observer")
+last = [None]
+gaps = []
+def got(_):
+    now = time.monotonic()
+    if last[0] is not None and now - last[0] > float(sys.argv[1]):
+        gaps.append(now - last[0])
+    last[0] = now
+n.create_subscription(UInt64, "probe", got, QoSProfile(depth=int(sys.argv[2]),
+    reliability=ReliabilityPolicy[sys.argv[3]]))
+stop = []
+signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+while not stop:
+    rclpy.spin_once(n, timeout_sec=0.05)
+silent_end = time.monotonic() - last[0] if last[0] is not None else -1.0
+print(" ".join(f"{g:.2f}" for g in gaps) + f"|{silent_end:.2f}", flush=True)
+"""
+
+
 def spawn(code: str, *args: str, out=subprocess.DEVNULL) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-c", code, *args], stdout=out,
                             stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
@@ -82,7 +108,8 @@ def stop(p: subprocess.Popen, sig: int = signal.SIGTERM) -> None:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--depth", type=int, default=25000, help="publisher history depth")
+    ap.add_argument("--depth", type=int, default=5000,
+                    help="publisher history depth (default: STREAM_QOS's)")
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--hold-s", type=float, default=2.5, help="first subscriber's time")
     ap.add_argument("--listen-s", type=float, default=10.0,
@@ -91,11 +118,18 @@ def main() -> int:
     ap.add_argument("--best-effort", action="store_true",
                     help="subscribers best effort, one deep (the realtime controller's "
                          "stage/state); default reliable, ten deep")
+    ap.add_argument("--observers", type=int, default=0,
+                    help="subscribers that stay up throughout; their gaps are reported")
+    ap.add_argument("--gap-s", type=float, default=1.0,
+                    help="an observer reports every gap between messages longer than this")
     args = ap.parse_args()
     reader = ("1", "BEST_EFFORT") if args.best_effort else ("10", "RELIABLE")
     os.environ["ROS_DOMAIN_ID"] = str(args.domain)
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    # a SIGTERM ends the probe through the finally below, which stops its processes
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))
     pub = spawn(PUBLISHER, str(args.depth))
+    observers = [spawn(OBSERVER, str(args.gap_s), *reader, out=subprocess.PIPE)
+                 for _ in range(args.observers)]
     firsts: list[float] = []
     silent = 0
     try:
@@ -117,7 +151,16 @@ def main() -> int:
             else:
                 firsts.append(float(line))
     finally:
+        reports = []
+        for obs in observers:
+            stop(obs)
+            reports.append((obs.stdout.read() if obs.stdout else "").strip())
         stop(pub)
+    for k, rep in enumerate(reports):
+        gaps, _, end = rep.partition("|")
+        print(f"observer {k + 1}: gaps over {args.gap_s:g} s: {gaps or 'none'}; "
+              f"silent for the last {end or '?'} s" if rep else
+              f"observer {k + 1}: no report (it died)")
     firsts.sort()
     print(f"depth {args.depth}, {reader[1].lower()} readers: {silent} of {args.runs} "
           f"replacements heard nothing in {args.listen_s:g} s; the others' first message after "

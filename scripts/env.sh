@@ -6,8 +6,8 @@
 #   chosen by setup.sh), that distro is sourced; otherwise the ROS 2 Jazzy pip wheels in
 #   the venv are made visible to CMake, colcon, ament and the dynamic loader.
 # - Then the workspace overlay ros2_ws/install (or NCTF_WS_INSTALL) is sourced if built.
-# - Defaults for the DDS layer: Fast DDS, discovery on this host only. Set ROS_DOMAIN_ID
-#   yourself to keep separate graphs apart.
+# - Defaults for the DDS layer: Fast DDS, discovery on this host only (NCTF_DISCOVERY
+#   below). Set ROS_DOMAIN_ID yourself to keep separate graphs apart.
 
 _nctf_repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 _nctf_venv="${NCTF_VENV:-$_nctf_repo/.venv}"
@@ -61,11 +61,42 @@ if [ -x "$_nctf_venv/bin/python" ]; then
 fi
 
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
-export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
-case "${ROS_DISTRO-}" in
-  humble|iron) export ROS_LOCALHOST_ONLY="${ROS_LOCALHOST_ONLY:-1}" ;;  # pre-Jazzy spelling
-  *) ;;  # Jazzy and later warn that ROS_LOCALHOST_ONLY is deprecated: leave it unset
+# Discovery scope (docs/security.md), NCTF_DISCOVERY:
+#   localhost (default) rmw's ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: peers on this host
+#                       only, over shared memory and UDP sockets bound to every interface
+#   loopback            UDP on 127.0.0.1 only, no shared memory: Fast DDS with the profile
+#                       below; rmw_fastrtps reads a profile only with the SUBNET range
+#   subnet              the network: read docs/security.md first
+_nctf_profile="$_nctf_repo/ros2_ws/src/nctf_bringup/config/fastdds_loopback_udp.xml"
+if [ "${FASTRTPS_DEFAULT_PROFILES_FILE-}" = "$_nctf_profile" ]; then
+  unset FASTRTPS_DEFAULT_PROFILES_FILE  # ours, from an earlier sourcing: decided again below
+fi
+export NCTF_DISCOVERY="${NCTF_DISCOVERY:-localhost}"
+if [ "$NCTF_DISCOVERY" = loopback ] && [ "$RMW_IMPLEMENTATION" != rmw_fastrtps_cpp ]; then
+  echo "env.sh: NCTF_DISCOVERY=loopback is a Fast DDS profile; with $RMW_IMPLEMENTATION" \
+       "discovery is NCTF_DISCOVERY=localhost instead" >&2
+  NCTF_DISCOVERY=localhost
+elif [ "$NCTF_DISCOVERY" = loopback ] && [ ! -r "$_nctf_profile" ]; then
+  # without its profile the SUBNET range would reach the network
+  echo "env.sh: $_nctf_profile is missing; discovery is NCTF_DISCOVERY=localhost" >&2
+  NCTF_DISCOVERY=localhost
+fi
+unset ROS_LOCALHOST_ONLY
+case "$NCTF_DISCOVERY" in
+  loopback)
+    export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET  # the profile keeps it to 127.0.0.1
+    export FASTRTPS_DEFAULT_PROFILES_FILE="$_nctf_profile" ;;
+  localhost)
+    export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+    case "${ROS_DISTRO-}" in humble|iron) export ROS_LOCALHOST_ONLY=1 ;; esac ;;
+  subnet)
+    export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET ;;
+  *)
+    echo "env.sh: NCTF_DISCOVERY must be loopback, localhost or subnet, not '$NCTF_DISCOVERY'" >&2
+    unset _nctf_profile
+    return 1 ;;
 esac
+unset _nctf_profile
 
 _nctf_ws="${NCTF_WS_INSTALL:-$_nctf_repo/ros2_ws/install}"
 if [ -f "$_nctf_ws/local_setup.bash" ]; then

@@ -67,7 +67,12 @@ _ROS_VARS = (
     "AMENT_PREFIX_PATH", "CMAKE_PREFIX_PATH", "COLCON_PREFIX_PATH", "PYTHONPATH",
     "LD_LIBRARY_PATH", "ROS_DOMAIN_ID", "_ROS_WHEELS_BOOTSTRAP_COMPLETE",
     "NCTF_WS_INSTALL", "ROS_LOCALHOST_ONLY", "ROS_AUTOMATIC_DISCOVERY_RANGE",
+    "NCTF_DISCOVERY",
 )
+DISCOVERY_MODES = ("localhost", "loopback", "subnet")
+"""scripts/env.sh's NCTF_DISCOVERY values (docs/security.md): localhost (the default) is
+rmw's LOCALHOST range; loopback is UDP on 127.0.0.1 only, without Fast DDS's shared
+memory; subnet reaches the network."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,23 +106,34 @@ DEFAULT_KEYS = ("sim", "controller", "tuner")
 
 
 # -- environment -------------------------------------------------------------------------
+def resolve_discovery(discovery: str | None) -> str:
+    """One of DISCOVERY_MODES: `discovery` in any case, or for None this process's
+    NCTF_DISCOVERY, else localhost."""
+    mode = (discovery or os.environ.get("NCTF_DISCOVERY") or "localhost").lower()
+    if mode not in DISCOVERY_MODES:
+        raise ValueError(f"discovery must be one of {DISCOVERY_MODES}, not {discovery!r}")
+    return mode
+
+
 def ros_env(
     install: Path | None = DEFAULT_INSTALL,
     domain: int | None = None,
     ros_home: Path | None = None,
     extra: Mapping[str, str] | None = None,
-    discovery: str = "LOCALHOST",
+    discovery: str | None = None,
 ) -> dict[str, str]:
     """The environment scripts/env.sh gives, overlaying `install` (None: no workspace),
-    built from a copy of this process's environment without its ROS variables."""
+    with `discovery` (one of DISCOVERY_MODES; None: this process's NCTF_DISCOVERY, else
+    localhost), built from a copy of this process's environment without its ROS variables."""
+    discovery = resolve_discovery(discovery)
     base = {k: v for k, v in os.environ.items() if k not in _ROS_VARS}
     base["NCTF_WS_INSTALL"] = str(install) if install is not None else "/nonexistent"
+    base["NCTF_DISCOVERY"] = discovery
     out = subprocess.run(
         ["bash", "-c", f'source "{REPO}/scripts/env.sh" >/dev/null && env -0'],
         env=base, capture_output=True, timeout=60, check=True,
     ).stdout
     env = dict(item.split("=", 1) for item in out.decode().split("\0") if "=" in item)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery
     env["PYTHONUNBUFFERED"] = "1"
     # rclpy reports a service reply it had to drop (the client's reply reader was not
     # matched within the writer's 100 ms) as a RuntimeWarning, shown once per process by
@@ -328,7 +344,7 @@ class Graph:
         seed: int | None = None,
         params_files: Sequence[Path] = (),
         sim_params: Mapping[str, object] | None = None,
-        discovery: str = "LOCALHOST",
+        discovery: str | None = None,
         ready_timeout_s: float = 90.0,
         extra_env: Mapping[str, str] | None = None,
         log: callable = lambda line: None,
@@ -348,7 +364,7 @@ class Graph:
         self.time_mode, self.seed = time_mode, seed
         self.params_files = [Path(p).resolve() for p in params_files]
         self.sim_params = dict(sim_params or {})
-        self.discovery = discovery
+        self.discovery = resolve_discovery(discovery)
         self.ready_timeout_s = ready_timeout_s
         self.extra_env = dict(extra_env or {})
         self.log = log
@@ -607,7 +623,7 @@ def cmd_up(args: argparse.Namespace) -> int:
     keys = args.nodes.split(",") if args.nodes else list(DEFAULT_KEYS)
     g = Graph(args.domain_id, install=Path(args.install), run_dir=run_dir, nodes=keys,
               record=args.record, time_mode=args.time_mode, seed=args.seed,
-              params_files=args.params, discovery=args.discovery.upper(),
+              params_files=args.params, discovery=args.discovery,
               ready_timeout_s=args.timeout, log=print)
     state_file = run_dir / "graph.json"
     g.on_spawned = lambda graph: state_file.write_text(json.dumps(graph.state(), indent=1))
@@ -680,7 +696,7 @@ def cmd_status(args: argparse.Namespace) -> int:
 
 def cmd_env(args: argparse.Namespace) -> int:
     print(f"export ROS_DOMAIN_ID={args.domain_id}")
-    print(f"export ROS_AUTOMATIC_DISCOVERY_RANGE={args.discovery.upper()}")
+    print(f"export NCTF_DISCOVERY={resolve_discovery(args.discovery)}")
     print(f"source {REPO / 'scripts' / 'env.sh'}")
     return 0
 
@@ -692,8 +708,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--run-dir", help="logs and state (default: .run/domain-<D>)")
     ap.add_argument("--install", default=str(DEFAULT_INSTALL),
                     help="workspace install folder (default: ros2_ws/install)")
-    ap.add_argument("--discovery", default="localhost", choices=("localhost", "subnet"),
-                    help="ROS_AUTOMATIC_DISCOVERY_RANGE (default: localhost)")
+    ap.add_argument("--discovery", default=None, choices=DISCOVERY_MODES,
+                    help="scripts/env.sh's NCTF_DISCOVERY (default: $NCTF_DISCOVERY, else "
+                         "localhost)")
     sub = ap.add_subparsers(dest="command", required=True)
     up = sub.add_parser("up", help="start the graph and wait until it is ready")
     up.add_argument("--record", action="store_true", help="also start the recorder node")

@@ -53,7 +53,7 @@ def _reexec_in_ros_env(args: argparse.Namespace) -> None:
             os.environ.get("ROS_DOMAIN_ID") == str(args.domain_id):
         return
     env = graph.ros_env(Path(args.install).resolve(), args.domain_id,
-                        discovery=args.discovery.upper())
+                        discovery=args.discovery)
     py = graph.Graph(install=Path(args.install)).env_python()
     os.execve(py, [py, str(Path(__file__).resolve()), *sys.argv[1:]], env)
 
@@ -403,7 +403,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--install", default=str(graph.DEFAULT_INSTALL),
                     help="workspace install folder (default: ros2_ws/install)")
     ap.add_argument("--run-dir", help="graph.py's run dir, for hints (default .run/domain-D)")
-    ap.add_argument("--discovery", default="localhost", choices=("localhost", "subnet"))
+    ap.add_argument("--discovery", default=None, choices=graph.DISCOVERY_MODES,
+                    help="scripts/env.sh's NCTF_DISCOVERY (default: $NCTF_DISCOVERY, else "
+                         "localhost)")
     ap.add_argument("--timeout", type=float, default=None,
                     help="deadline for the answer (s); each command has its own default")
     ap.add_argument("--wait", type=float, default=5.0,

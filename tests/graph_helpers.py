@@ -4,7 +4,7 @@ Hygiene that every graph test gets from here (the environment, the domain locks 
 stopping by PID are scripts/graph.py's, shared with `graph.py up/down` and the main job):
 - `ros_env()`: the project's ROS 2 environment (scripts/env.sh) for a chosen workspace
   install, built from a clean copy of this process's environment, with its own
-  ROS_DOMAIN_ID and localhost-only discovery.
+  ROS_DOMAIN_ID and discovery on this host only (NCTF_DISCOVERY, loopback by default).
 - `domain_id()`: a ROS_DOMAIN_ID held exclusively (file lock) for as long as the context
   is open, so concurrent test runs on the same machine never share a graph.
 - `RosProcess`: a child started in its own session/process group, always with a deadline,
@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib.util
+import os
 import subprocess
 import sys
 from collections.abc import Mapping
@@ -47,6 +48,7 @@ EXECUTABLES = {
 }
 Graph = _graph.Graph
 stop_pid = _graph.stop_pid
+group_members = _graph.group_members
 
 
 def domain_id() -> contextlib.AbstractContextManager[int]:
@@ -80,6 +82,29 @@ def ros_env(
 ) -> dict[str, str]:
     """The environment scripts/env.sh gives, overlaying `install` (None: no workspace)."""
     return _graph.ros_env(install, domain, ros_home=ros_home, extra=extra)
+
+
+def dds_footprint(pids: list[int]) -> tuple[set[str], list[str]]:
+    """What the processes `pids` hold of the DDS layer: the local IPv4 addresses their UDP
+    sockets are bound to, and the Fast DDS shared-memory files they have mapped."""
+    inodes: set[str] = set()
+    shm: list[str] = []
+    for pid in pids:
+        with contextlib.suppress(FileNotFoundError, ProcessLookupError):
+            for fd in Path(f"/proc/{pid}/fd").iterdir():
+                with contextlib.suppress(OSError):
+                    target = os.readlink(fd)
+                    if target.startswith("socket:["):
+                        inodes.add(target[8:-1])
+            shm += [line.split()[-1] for line in Path(f"/proc/{pid}/maps").read_text()
+                    .splitlines() if "/dev/shm/fastrtps" in line]
+    addresses = set()
+    for line in Path("/proc/net/udp").read_text().splitlines()[1:]:
+        fields = line.split()
+        if fields[9] in inodes:  # local_address is hex, little-endian: 0100007F = 127.0.0.1
+            ip = bytes.fromhex(fields[1].split(":")[0])[::-1]
+            addresses.add(".".join(str(b) for b in ip))
+    return addresses, sorted(set(shm))
 
 
 def python_exe() -> str:

@@ -8,7 +8,8 @@ One graph (simulator, controller, tuner, recorder) in lockstep on its own domain
 - seeded fuzzing of every service request field and every node parameter with NaN,
   +/-inf, huge, negative, empty and long values: every node stays up and every refusal
   carries a message;
-- discovery is per domain and localhost only.
+- discovery is per domain and on this host only; NCTF_DISCOVERY=loopback binds to
+  127.0.0.1 only and uses no shared memory.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import time
 
 import pytest
 from fault_helpers import ControllerModes, StateWatch, open_loop_in_background
-from graph_helpers import Graph, ros_env
+from graph_helpers import Graph, dds_footprint, group_members
 from nctf_bringup.client import GraphClient
 from nctf_msgs.msg import ControllerState
 from nctf_msgs.srv import (
@@ -283,13 +284,35 @@ def test_fuzzed_parameters_never_crash_a_node_and_refusals_say_why(graph):
     client.call(ListParameters, "/ballscrew_sim/list_parameters", ListParameters.Request(), 30)
 
 
-def test_discovery_is_localhost_only_and_per_domain(graph):
+def test_discovery_is_this_host_only_and_per_domain(graph):
     g, _ = graph
-    assert g.env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    assert ros_env()["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert g.env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == ("SUBNET" if g.discovery == "loopback"
+                                                      else "LOCALHOST")
     other = GraphClient((g.domain + 1) % 102 or 1)
     try:
         cli = other.node.create_client(ResetStage, "stage/reset")
         assert not cli.wait_for_service(timeout_sec=3.0), "a graph seen from another domain"
     finally:
         other.close()
+
+
+def test_loopback_discovery_binds_127_0_0_1_only_and_maps_no_shared_memory(tmp_path):
+    """NCTF_DISCOVERY=loopback: every UDP socket of the node is bound to 127.0.0.1 and it
+    maps no Fast DDS shared-memory file, so nothing from another host can reach it; the
+    default (rmw's LOCALHOST) binds 0.0.0.0 and uses shared memory."""
+    footprints = {}
+    for mode in ("loopback", "localhost"):
+        with Graph("auto", nodes=("sim",), discovery=mode, run_dir=tmp_path / mode) as g:
+            client = GraphClient(g.domain)
+            try:  # a peer, so that the data path is set up too
+                assert client.node.create_client(ResetStage, "stage/reset").wait_for_service(
+                    timeout_sec=30.0), "the simulator not seen"
+                footprints[mode] = dds_footprint(
+                    [pid for p in g.procs for pid in group_members(p.pid)])
+            finally:
+                client.close()
+    addresses, shm = footprints["loopback"]
+    assert addresses == {"127.0.0.1"}, addresses
+    assert shm == [], shm[:5]
+    addresses, shm = footprints["localhost"]  # the check sees what it looks for
+    assert "0.0.0.0" in addresses and shm, footprints["localhost"]

@@ -162,7 +162,7 @@ def test_graph_api_starts_and_stops_its_nodes_and_refuses_a_foreign_node(tmp_pat
             (sim,) = g.procs
             assert g.alive() == {"sim": True}
             assert g.env["ROS_DOMAIN_ID"] == str(dom)
-            assert g.env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+            assert g.env["NCTF_DISCOVERY"] == g.discovery
         assert not graph.is_running(sim.pid) and graph.group_members(sim.pid) == []
         assert sim.popen.returncode is not None
 

@@ -81,9 +81,8 @@ class RosStage:
         self._held = False
         self._last_index = 0
         self._ids = itertools.count()
-        self.group = ""  # the experiment the runs belong to, set by the tuner
-        # samples of the runs so far, and how many of them the controller missed
-        # (realtime); the tuner zeroes both when an experiment starts
+        self.group = ""  # the experiment the runs belong to (begin_group)
+        # samples of the group's runs so far, and how many the controller missed (realtime)
         self.samples_run = self.missed_samples = 0
 
     def _call(self, client, request, timeout_s: float | None = None):
@@ -208,6 +207,13 @@ class RosStage:
         if self._held:
             self._call(self._release, Trigger.Request())
             self._held = False
+
+    def begin_group(self, kind: str) -> None:
+        """Start an experiment: its runs are counted afresh and marked in the bag as
+        belonging to `kind`."""
+        self.group = kind
+        self.samples_run = self.missed_samples = 0
+        self.mark_group(kind, "start", {}, True)
 
     def mark_group(self, kind: str, phase: str, result: dict, success: bool) -> None:
         """Marker around a whole experiment (a group of runs), at the latest sim time."""

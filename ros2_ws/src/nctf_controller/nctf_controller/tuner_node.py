@@ -127,9 +127,7 @@ class TunerNode(Node):
             bag = ""
             try:
                 bag = self._record_start(name)
-                self.stage.group = name
-                self.stage.missed_samples = self.stage.samples_run = 0
-                self.stage.mark_group(name, "start", {}, True)
+                self.stage.begin_group(name)
                 self._progress(name, "started", 0.0)
                 result = fn(req, res)
                 self.stage.mark_group(name, "stop", result, True)
