@@ -245,12 +245,18 @@ def test_tuner_killed_mid_run_leaves_the_lockstep_stage_held_after_the_run_until
         try:
             modes = ControllerModes(client)  # before the run: it lasts about 3 s
             th, out = open_loop_in_background(g.domain, record_s=3.0, call_timeout_s=20.0)
-            modes.wait("open_loop")  # the run is going
+            modes.wait("open_loop")  # the run is set up (controller/start_run)
             modes.close()
-            kill(g, "tuner")
             # the run's first sample: the one after the tuner's reset (the simulator logs it)
             k_start = int(re.findall(r"sample (\d+) \(held\)",
                                      proc(g, "sim").log.read_text())[-1])
+            # and going: the tuner's stage/run_until follows start_run, and a controller
+            # answering the held stage's resent sample reports open_loop before it
+            end = time.monotonic() + 60
+            while index() <= k_start + 1:
+                assert time.monotonic() < end, "the run's stage/run_until never came"
+                time.sleep(0.05)
+            kill(g, "tuner")
             end, last, still_since = time.monotonic() + 120, -1, time.monotonic()
             while time.monotonic() - still_since < 2.0:
                 assert time.monotonic() < end, "the stage never held after the run"
