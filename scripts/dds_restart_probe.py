@@ -6,7 +6,7 @@ lost-path mode of docs/faults.md.
 
     source scripts/env.sh
     python scripts/dds_restart_probe.py --runs 30 --observers 2      # STREAM_QOS's depth
-    python scripts/dds_restart_probe.py --runs 30 --observers 2 --depth 5000
+    python scripts/dds_restart_probe.py --runs 30 --observers 2 --depth 25000
 
 One publisher (std_msgs/UInt64 at 5 kHz, reliable, KEEP_LAST --depth) runs throughout,
 and --observers subscribers listen throughout, each reporting every gap longer than
@@ -108,7 +108,7 @@ def stop(p: subprocess.Popen, sig: int = signal.SIGTERM) -> None:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--depth", type=int, default=25000,
+    ap.add_argument("--depth", type=int, default=5000,
                     help="publisher history depth (default: STREAM_QOS's)")
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--hold-s", type=float, default=2.5, help="first subscriber's time")

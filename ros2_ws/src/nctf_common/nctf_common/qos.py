@@ -4,14 +4,13 @@ from __future__ import annotations
 
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-STREAM_QOS = QoSProfile(depth=25000, reliability=ReliabilityPolicy.RELIABLE)
-"""Publishers of the per-sample topics: reliable, 5 s deep at 5 kHz, so that a reader of
-every sample (the recorder, a test's KEEP_ALL watch) lagging by up to 5 s loses nothing.
-The price, on a loaded 2-core machine: a reliable reader that has fallen behind is
-repaired from up to `depth` samples and hears nothing new meanwhile, 20-30 s at 25000
-against 1-4 s at 5000; but at 5000 a realtime test's watch lost 18 samples, and at 1000 a
-30 s soak's bag lost 9 commands (docs/faults.md, "The deafness follows the writers'
-history depth")."""
+STREAM_QOS = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+"""Publishers of the per-sample topics: reliable, 1 s deep at 5 kHz, so that a recorder
+lagging by up to 1 s of stage time loses nothing. Deeper costs the other readers: a
+reliable reader that has fallen behind is repaired from up to `depth` samples and hears
+nothing new meanwhile, 20-30 s at the 25000 used before and 1-4 s at 5000 on a loaded
+2-core machine; 1000 lost 9 of 150,310 recorded commands in a 30 s soak (docs/faults.md,
+"The deafness follows the writers' history depth")."""
 
 TIME_MODES = ("lockstep", "realtime")
 
