@@ -8,6 +8,7 @@ so the Graph stops it with the others, pass or fail.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import threading
@@ -22,6 +23,14 @@ RAW_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPoli
 
 def proc(g, key: str):
     return next(p for p in g.procs if p.spec.key == key)
+
+
+def tuner_reported(g, experiment: str) -> str:
+    """The experiment's final message in the tuner's log (its 100% progress line), "" if
+    none yet: what the tuner answered, for a call whose reply was lost (docs/faults.md)."""
+    log = (g.run_dir / "tuner.log").read_text(errors="replace")
+    got = re.findall(rf"\[{experiment} 100%\] (.*)", log)
+    return got[-1] if got else ""
 
 
 def kill(g, key: str) -> None:

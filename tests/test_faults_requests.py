@@ -20,7 +20,7 @@ import random
 import time
 
 import pytest
-from fault_helpers import ControllerModes, StateWatch, open_loop_in_background
+from fault_helpers import ControllerModes, StateWatch, open_loop_in_background, tuner_reported
 from graph_helpers import Graph, dds_footprint, group_members
 from nctf_bringup.client import GraphClient
 from nctf_msgs.msg import ControllerState
@@ -58,12 +58,17 @@ def graph(tmp_path_factory):
         client = GraphClient(g.domain)
         try:
             # an NCT and compensators (no full tuning: minutes), so that step requests get
-            # as far as their travel checks
-            res = client.call(RunOpenLoop, "tuner/run_open_loop", RunOpenLoop.Request(), 120)
-            assert res.success, res.message
-            res = client.call(DesignCompensators, "tuner/design_compensators",
-                              DesignCompensators.Request(kpu_a_s_per_mm=2.4), 60)
-            assert res.success, res.message
+            # as far as their travel checks. An experiment is never asked twice; a lost
+            # reply (a fresh clone once: the tuner done in 3.2 s, no answer in 120 s) is
+            # read from the tuner's own final message instead.
+            for srv, name, req, timeout_s in (
+                    (RunOpenLoop, "run_open_loop", RunOpenLoop.Request(), 120),
+                    (DesignCompensators, "design_compensators",
+                     DesignCompensators.Request(kpu_a_s_per_mm=2.4), 60)):
+                res = client.call(srv, f"tuner/{name}", req, timeout_s,
+                                  poll=lambda name=name: bool(tuner_reported(g, name)))
+                message = res.message if res is not None else tuner_reported(g, name)
+                assert message.startswith(f"{name} done"), message
             yield g, client
         finally:
             client.close()

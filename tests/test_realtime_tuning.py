@@ -16,6 +16,7 @@ import re
 
 import pytest
 from ballscrew_sim.plant import BallscrewPlant
+from fault_helpers import tuner_reported
 from graph_helpers import Graph
 from nctf_bringup.client import GraphClient
 from nctf_controller import experiments as ex
@@ -30,12 +31,8 @@ UR_A, TR_S, RECORD_S = 6.0, 0.2, 1.5
 def test_open_loop_experiment_in_realtime_completes_and_reports_missed_samples():
     lockstep = ex.open_loop_experiment(InProcessStage(BallscrewPlant()), UR_A, TR_S, RECORD_S)
     with Graph("auto", nodes=("sim", "controller", "tuner"), time_mode="realtime") as g:
-        log = g.run_dir / "tuner.log"
-
         def reported() -> str:
-            """The experiment's final message from the tuner's log (its progress line)."""
-            got = re.findall(r"\[run_open_loop 100%\] (.*)", log.read_text(errors="replace"))
-            return got[-1] if got else ""
+            return tuner_reported(g, "run_open_loop")
 
         client = GraphClient(g.domain)
         try:
