@@ -111,7 +111,7 @@ def resolve_discovery(discovery: str | None) -> str:
     NCTF_DISCOVERY, else localhost."""
     mode = (discovery or os.environ.get("NCTF_DISCOVERY") or "localhost").lower()
     if mode not in DISCOVERY_MODES:
-        raise ValueError(f"discovery must be one of {DISCOVERY_MODES}, not {discovery!r}")
+        raise ValueError(f"discovery must be one of {DISCOVERY_MODES}, not {mode!r}")
     return mode
 
 

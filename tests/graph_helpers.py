@@ -4,7 +4,7 @@ Hygiene that every graph test gets from here (the environment, the domain locks 
 stopping by PID are scripts/graph.py's, shared with `graph.py up/down` and the main job):
 - `ros_env()`: the project's ROS 2 environment (scripts/env.sh) for a chosen workspace
   install, built from a clean copy of this process's environment, with its own
-  ROS_DOMAIN_ID and discovery on this host only (NCTF_DISCOVERY, loopback by default).
+  ROS_DOMAIN_ID and discovery on this host only (NCTF_DISCOVERY, localhost by default).
 - `domain_id()`: a ROS_DOMAIN_ID held exclusively (file lock) for as long as the context
   is open, so concurrent test runs on the same machine never share a graph.
 - `RosProcess`: a child started in its own session/process group, always with a deadline,

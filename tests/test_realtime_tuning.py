@@ -31,9 +31,6 @@ UR_A, TR_S, RECORD_S = 6.0, 0.2, 1.5
 def test_open_loop_experiment_in_realtime_completes_and_reports_missed_samples():
     lockstep = ex.open_loop_experiment(InProcessStage(BallscrewPlant()), UR_A, TR_S, RECORD_S)
     with Graph("auto", nodes=("sim", "controller", "tuner"), time_mode="realtime") as g:
-        def reported() -> str:
-            return tuner_reported(g, "run_open_loop")
-
         client = GraphClient(g.domain)
         try:
             # A reply can be lost on a loaded machine (docs/faults.md, seen here once in
@@ -41,11 +38,11 @@ def test_open_loop_experiment_in_realtime_completes_and_reports_missed_samples()
             # tuner's own final message, from its log, is what it answered.
             res = client.call(RunOpenLoop, "tuner/run_open_loop", RunOpenLoop.Request(
                 current_a=UR_A, duration_s=TR_S, record_s=RECORD_S), 120,
-                poll=lambda: bool(reported()))
+                poll=lambda: bool(tuner_reported(g, "run_open_loop")))
         finally:
             client.close()
         assert all(g.alive().values())
-        message = res.message if res is not None else reported()
+        message = res.message if res is not None else tuner_reported(g, "run_open_loop")
     assert message.startswith("run_open_loop done in"), message
     k = float(re.search(r"K ([\d.]+) mm/\(A s\)", message)[1]) * 1e-3
     if res is not None:
