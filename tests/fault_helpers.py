@@ -13,11 +13,14 @@ import signal
 import subprocess
 import threading
 import time
+import warnings
+from collections.abc import Callable
 
 from graph_helpers import graph as graph_mod
 from nctf_common.cdr import read_current_command, read_stage_state
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+RESTART_MARK = "--- restarted by the test at"
 RAW_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 
 
@@ -48,11 +51,63 @@ def restart(g, key: str) -> None:
     cmd = g.command(spec)
     log = g.run_dir / f"{key}.restart.log"
     with open(log, "ab") as fh:
+        fh.write(f"{RESTART_MARK} {time.strftime('%H:%M:%S')}\n".encode())
+        fh.flush()
         popen = subprocess.Popen(cmd, env=g.env, stdout=fh, stderr=subprocess.STDOUT,
                                  stdin=subprocess.DEVNULL, start_new_session=True,
                                  cwd=g.run_dir)
     g.procs.append(graph_mod.Proc(spec, popen.pid, graph_mod.start_ticks(popen.pid), cmd,
                                   log, popen))
+
+
+def newest_start_log(g, key: str) -> str:
+    """What the newest process of node `key` has logged: its restart log from the last
+    start on (restart() appends each start to one file), or its first log if never
+    restarted."""
+    log = g.run_dir / f"{key}.restart.log"
+    if not log.exists():
+        return proc(g, key).log.read_text(errors="replace")
+    return log.read_text(errors="replace").rpartition(RESTART_MARK)[2]
+
+
+def controller_link_report(g) -> str:
+    """Which link of the loop a restarted controller is missing, from the nodes' own
+    words: its "first stage sample" line (it hears the stage) and the simulator's
+    "commands resumed" lines (the stage hears it)."""
+    heard = re.findall(r"first stage sample: .*", newest_start_log(g, "controller"))
+    sim = proc(g, "sim").log.read_text(errors="replace")
+    resumed = re.findall(r"commands (?:resumed|started): .*", sim)
+    return (f"the new controller logged {heard[0]!r}" if heard else
+            "the new controller logged no stage sample (it hears nothing from the "
+            "simulator)") + "; the simulator's last commands line: " + (
+            repr(resumed[-1]) if resumed else "none")
+
+
+def restart_until(g, key: str, spin_until_fn, after_start: Callable[[], Callable[[], bool]],
+                  what: str, patience_s: float = 60.0, timeout_s: float = 120.0) -> int:
+    """Restart node `key` and spin (spin_until_fn(cond, timeout_s, what)) until the
+    condition that `after_start()` returns holds; returns how many starts it took.
+
+    A replacement that shows nothing in `patience_s` is killed and started once more,
+    with a warning giving what the logs say (controller_link_report): over shared memory
+    Fast DDS can leave a process that replaces a SIGKILLed one without data
+    (eProsima/Fast-DDS #5053, #5469; docs/faults.md). What is tested is that a restart
+    resumes the graph; a second deaf replacement fails the test with the report."""
+    for start in (1, 2):
+        restart(g, key)
+        cond = after_start()
+        try:
+            spin_until_fn(cond, patience_s if start == 1 else timeout_s, what)
+            return start
+        except TimeoutError as exc:
+            said = controller_link_report(g) if key == "controller" else \
+                newest_start_log(g, key)[-500:]
+            if start == 2:
+                raise TimeoutError(f"{exc}, after a second restart too; {said}") from None
+            warnings.warn(f"{exc} after restarting {key}; {said}; killing it and starting "
+                          "another", RuntimeWarning, stacklevel=2)
+            kill(g, key)
+    raise AssertionError("unreachable")
 
 
 def open_loop_in_background(domain: int, record_s: float, started_within_s: float = 90.0,

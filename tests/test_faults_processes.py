@@ -24,6 +24,7 @@ from fault_helpers import (
     open_loop_in_background,
     proc,
     restart,
+    restart_until,
     wait_service,
 )
 from graph_helpers import Graph
@@ -135,21 +136,23 @@ def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_re
                   f"at {end[1] * 1e3:.3f} mm; "
                   f"{time.monotonic() - t_kill:.1f} s after the kill")
             # a new controller takes over (idle: 0 A) and answers every sample again
-            restart(g, "controller")
-            wait_service(client, SetControllerMode, "controller/set_mode")
-            n0, before = len(watch.commands), timing.next()
+            def after_start():
+                wait_service(client, SetControllerMode, "controller/set_mode")
+                n0, before = len(watch.commands), timing.next()
 
-            def resumed() -> bool:
-                # the simulator's word first: samples that got their command on time, or
-                # late commands, since the restart (the dead controller gave neither);
-                # then this client's own view, which may lag on a loaded machine
-                now = timing.latest()
-                answered = (now.samples - before.samples) - (
-                    now.missing_commands - before.missing_commands) + (
-                    now.late_commands - before.late_commands)
-                return answered > 1000 or len(watch.commands) - n0 > 1000
+                def resumed() -> bool:
+                    # the simulator's word first: samples that got their command on time,
+                    # or late commands, since the restart (the dead controller gave
+                    # neither); then this client's own view, which may lag when loaded
+                    now = timing.latest()
+                    answered = (now.samples - before.samples) - (
+                        now.missing_commands - before.missing_commands) + (
+                        now.late_commands - before.late_commands)
+                    return answered > 1000 or len(watch.commands) - n0 > 1000
+                return resumed
 
-            watch.spin_until(resumed, 120, "commands from the new controller")
+            restart_until(g, "controller", watch.spin_until, after_start,
+                          "commands from the new controller")
             assert all(g.alive().values())
         finally:
             watch.close()
@@ -190,9 +193,9 @@ def test_lockstep_controller_killed_holds_and_reports_then_restart_resumes():
             assert {s[0] for s in held} == {k_held}, "lockstep went on without a controller"
             assert len(held) > 1, "the held sample is not resent"
             assert len({s[1] for s in held}) == 1, "the table moved while held"
-            restart(g, "controller")
-            watch.spin_until(lambda: watch.states[-1][0] > k_held + 1000, 60,
-                             "lockstep resuming with the new controller")
+            restart_until(g, "controller", watch.spin_until,
+                          lambda: lambda: watch.states[-1][0] > k_held + 1000,
+                          "lockstep resuming with the new controller")
             assert watch.states[-1][4] == ""
         finally:
             watch.close()
