@@ -47,7 +47,7 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from .params import StageParams, flat_params, friction_condition, from_flat
-from .plant import BallscrewPlant
+from .plant import FAULT_NUMERICAL, BallscrewPlant
 
 NODE_NAME = "ballscrew_sim"
 NODE_PARAMS: dict[str, tuple[object, str]] = {
@@ -125,7 +125,8 @@ class SimNode(Node):
         self._resets = 0  # StageState.reset_count: resets (and friction changes) served
         self._held = False
         self._hold_at: int | None = None  # lockstep: hold once this sample is published
-        self._failed = ""  # why the plant stopped the stage (numerical failure), until reset
+        self._failed = ""  # why the plant failed (the drive is off), until reset
+        self._last_reading: tuple[float, int] = (0.0, 0)  # laser (m), encoder (counts)
         self._condition = self.cfg["friction_condition"]
         self.plant = self._build_plant(self._condition)
         self.plant.reset(self.cfg["initial_position_m"])
@@ -201,16 +202,23 @@ class SimNode(Node):
 
     # -- publishing -----------------------------------------------------------------
     def _publish_sample(self) -> None:
-        """stage/state first (the controller waits for it), then the rest."""
-        s = self.plant.sample()
+        """stage/state first (the controller waits for it), then the rest. After a plant
+        failure (self._failed) the sensors' last readings are sent with 0 A and the
+        fault `numerical`, and no stage/truth: the plant has no state left to give."""
         k = self.k
         sec, nsec = cdr.sec_nsec(k * self.plant.params.sample_period_s)
-        enc = min(max(s.encoder_count, -2**63), 2**63 - 1)  # int64, whatever the plant
-        self.pub_state.publish(cdr.stage_state(sec, nsec, k, s.laser_m, enc, s.current_a,
-                                               s.saturated, bool(s.fault), s.fault,
-                                               self._resets))
+        if self._failed:
+            s = None
+            laser_m, enc = self._last_reading
+            values = (laser_m, enc, 0.0, False, True, FAULT_NUMERICAL)
+        else:
+            s = self.plant.sample()
+            enc = min(max(s.encoder_count, -2**63), 2**63 - 1)  # int64, whatever the plant
+            self._last_reading = (s.laser_m, enc)
+            values = (s.laser_m, enc, s.current_a, s.saturated, bool(s.fault), s.fault)
+        self.pub_state.publish(cdr.stage_state(sec, nsec, k, *values, self._resets))
         self._sent_wall = time.perf_counter()
-        if self._publish_truth and k % self._truth_every == 0:
+        if s is not None and self._publish_truth and k % self._truth_every == 0:
             self.pub_truth.publish(self._truth(s, sec, nsec, k))
         if k % self._clock_every == 0:
             self.pub_clock.publish(Clock(clock=Time(sec=sec, nanosec=nsec)))
@@ -327,17 +335,25 @@ class SimNode(Node):
 
     def _advance(self, current_a: float) -> None:
         """Step the plant one sample and publish it. A plant that fails numerically
-        (extreme parameters the trial let through) stops the stage with an error instead
-        of killing the node: the services go on, and stage/reset recovers."""
+        (extreme parameters the trial let through) does not kill the node: as a drive
+        that trips, it applies 0 A from then on while the samples go on with the last
+        readings and the fault `numerical`, so a run under way ends with that fault
+        instead of waiting for samples. The services go on; stage/release and
+        stage/run_until refuse to start anything new, with the reason, until
+        stage/reset recovers."""
+        if self._failed:
+            self.k += 1
+            self._publish_sample()
+            return
         try:
             self.plant.step(current_a)
             self.k += 1
             self._publish_sample()
         except (ArithmeticError, ValueError) as exc:
             self._failed = (f"the plant failed at sample {self.k}: {exc or repr(exc)}; "
-                            "the stage is stopped until stage/reset")
-            self._held, self._hold_at = True, None
+                            "the drive is off (fault numerical) until stage/reset")
             self.get_logger().error(self._failed)
+            self._publish_sample()  # this index again (or first), now with the fault
 
     # -- services ---------------------------------------------------------------------
     def _on_reset(self, req: ResetStage.Request, res: ResetStage.Response):
