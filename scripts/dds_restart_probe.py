@@ -5,7 +5,7 @@ restarted controller and of the tests' clients, reduced to small processes, for 
 lost-path mode of docs/faults.md.
 
     source scripts/env.sh
-    python scripts/dds_restart_probe.py --runs 30 --observers 2      # STREAM_QOS's depth
+    python scripts/dds_restart_probe.py --runs 30 --observers 2      # the streams' default depth
     python scripts/dds_restart_probe.py --runs 30 --observers 2 --depth 25000
 
 One publisher (std_msgs/UInt64 at 5 kHz, reliable, KEEP_LAST --depth) runs throughout,
@@ -26,6 +26,8 @@ import signal
 import subprocess
 import sys
 import time
+
+from nctf_common.qos import STREAM_DEPTH
 
 PUBLISHER = """
 import sys, rclpy
@@ -108,8 +110,8 @@ def stop(p: subprocess.Popen, sig: int = signal.SIGTERM) -> None:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--depth", type=int, default=5000,
-                    help="publisher history depth (default: STREAM_QOS's)")
+    ap.add_argument("--depth", type=int, default=STREAM_DEPTH,
+                    help="publisher history depth (default: the nodes' stream_depth default)")
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--hold-s", type=float, default=2.5, help="first subscriber's time")
     ap.add_argument("--listen-s", type=float, default=10.0,

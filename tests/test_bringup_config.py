@@ -22,17 +22,36 @@ SRC = REPO / "ros2_ws" / "src"
 CONFIG = SRC / "nctf_bringup" / "config"
 
 
-def declared_defaults(module: Path, table: str) -> dict[str, object]:
-    """Name -> default of a node's parameter table `{name: (default, description, ...)}`."""
-    tree = ast.parse(module.read_text())
-    for node in ast.walk(tree):
+QOS_MODULE = SRC / "nctf_common" / "nctf_common" / "qos.py"
+
+
+def _assignments(module: Path) -> dict[str, ast.expr]:
+    """Top-level `NAME = value` (or annotated) of a module, by name."""
+    out: dict[str, ast.expr] = {}
+    for node in ast.parse(module.read_text()).body:
         targets = ([node.target] if isinstance(node, ast.AnnAssign) else
                    node.targets if isinstance(node, ast.Assign) else [])
-        if any(isinstance(t, ast.Name) and t.id == table for t in targets):
-            assert isinstance(node.value, ast.Dict)
-            return {ast.literal_eval(k): ast.literal_eval(v.elts[0])
-                    for k, v in zip(node.value.keys, node.value.values, strict=True)}
-    raise AssertionError(f"no {table} in {module}")
+        out.update({t.id: node.value for t in targets if isinstance(t, ast.Name)})
+    return out
+
+
+def declared_defaults(module: Path, table: str) -> dict[str, object]:
+    """Name -> default of a node's parameter table `{name: (default, description, ...)}`.
+    A default may be a literal or a constant of nctf_common.qos (STREAM_DEPTH)."""
+    shared = _assignments(QOS_MODULE)
+
+    def value(expr: ast.expr) -> object:
+        if isinstance(expr, ast.Name):
+            assert expr.id in shared, f"{module.name}: default {expr.id} not in qos.py"
+            return ast.literal_eval(shared[expr.id])
+        return ast.literal_eval(expr)
+
+    tables = _assignments(module)
+    assert table in tables, f"no {table} in {module}"
+    node = tables[table]
+    assert isinstance(node, ast.Dict)
+    return {ast.literal_eval(k): value(v.elts[0])
+            for k, v in zip(node.keys, node.values, strict=True)}
 
 
 def yaml_params(name: str, node: str) -> dict[str, object]:

@@ -112,7 +112,7 @@ def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_re
             after = [s for s in watch.states if s[0] > n_trip]
             if after[0][0] == n_trip + 1:
                 assert after[0][2] == 0.0, after[:3]
-            else:  # this KEEP_ALL watch fell more than STREAM_QOS's depth behind the
+            else:  # this KEEP_ALL watch fell more than stream_depth samples behind the
                 # wall-clock-paced stream (seen beside CPU burners) and lost samples
                 print(f"the state watch lost samples {n_trip + 1}-{after[0][0] - 1}")
             assert all(s[2] == 0.0 for s in after)

@@ -35,7 +35,7 @@ import rclpy
 from builtin_interfaces.msg import Time
 from nctf_common import cdr
 from nctf_common.node_main import run_node
-from nctf_common.qos import STREAM_QOS, TIME_MODES, control_loop_qos
+from nctf_common.qos import STREAM_DEPTH, TIME_MODES, control_loop_qos, stream_qos
 from nctf_msgs.msg import CurrentCommand, StageState, StageTruth, TimingStats
 from nctf_msgs.srv import ResetStage, RunUntil, SetFrictionCondition
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -62,7 +62,10 @@ NODE_PARAMS: dict[str, tuple[object, str]] = {
     "truth_every": (1, "publish stage/truth every N samples (1: every sample)"),
     "stats_every": (500, "publish stage/timing every N samples"),
     "lockstep_resend_s": (0.5, "lockstep: republish the waiting sample after this wall time"),
+    "stream_depth": (STREAM_DEPTH, "history of stage/state and stage/truth (samples): how "
+                     "far a reliable reader may lag without loss; start-up only"),
 }
+READ_ONLY = ("time_mode", "stream_depth")
 
 RESUMED_LOG_TICKS = 5000
 """Realtime: a command stream back after this many ticks (1 s) without is logged."""
@@ -95,7 +98,8 @@ class SimNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         for name, (default, desc) in NODE_PARAMS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=desc))
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=desc, read_only=name in READ_ONLY))
         for name, value in flat_params(StageParams()).items():
             self.declare_parameter(name, value, ParameterDescriptor(
                 description="stage parameter, SI (see ballscrew_sim/params.py); next reset"))
@@ -107,8 +111,9 @@ class SimNode(Node):
             raise ValueError(f"time_mode {mode!r}: expected {' or '.join(TIME_MODES)}")
         self.lockstep = mode == "lockstep"
 
-        self.pub_state = self.create_publisher(StageState, "stage/state", STREAM_QOS)
-        self.pub_truth = self.create_publisher(StageTruth, "stage/truth", STREAM_QOS)
+        stream = stream_qos(self.cfg["stream_depth"])
+        self.pub_state = self.create_publisher(StageState, "stage/state", stream)
+        self.pub_truth = self.create_publisher(StageTruth, "stage/truth", stream)
         # /clock deep too (5 s at 1 kHz): with depth 10 a recorder lagging 10 ms lost clocks
         self.pub_clock = self.create_publisher(
             Clock, "/clock", QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
@@ -162,9 +167,6 @@ class SimNode(Node):
                 _trial(from_flat(self._stage_values(stage)))
             if "friction_condition" in changes:
                 friction_condition(StageParams(), str(changes["friction_condition"]))
-            if "time_mode" in changes and hasattr(self, "lockstep"):
-                return SetParametersResult(successful=False,
-                                           reason="time_mode is fixed at start-up")
             for name in _INT_PARAMS:
                 if name in changes and not 1 <= int(changes[name]) <= 10**9:
                     raise ValueError(f"{name} must be in [1, 1e9]")

@@ -11,6 +11,8 @@ nctf_controller:
     state_every: 1              # publish controller/state every N samples
     time_mode: lockstep         # the simulator's (the launch file and graph.py pass it):
                                 # the stage/state QoS (reliable, best effort)
+    stream_depth: 5000          # stage/current_command, controller/state history
+                                # (samples, 1 s); start-up only
     pid:                        # the conventional PID baseline (mode pid)
       p: 0.0                    # proportional gain (A/m)
       i: 0.0                    # integral gain (A/(m s))

@@ -47,3 +47,4 @@ ballscrew_sim:
     truth_every: 1                        # stage/truth every sample (1)
     stats_every: 500                      # stage/timing every 500 samples
     lockstep_resend_s: 0.5                # lockstep: resend a waiting sample after 0.5 s
+    stream_depth: 5000                    # stage/state, stage/truth history (1 s); start-up

@@ -4,13 +4,27 @@ from __future__ import annotations
 
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-STREAM_QOS = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
-"""Publishers of the per-sample topics: reliable, 1 s deep at 5 kHz, so that a recorder
-lagging by up to 1 s of stage time loses nothing. Deeper costs the other readers: a
-reliable reader that has fallen behind is repaired from up to `depth` samples and hears
-nothing new meanwhile, 20-30 s at the 25000 used before and 1-4 s at 5000 on a loaded
-2-core machine; 1000 lost 9 of 150,310 recorded commands in a 30 s soak (docs/faults.md,
-"The deafness follows the writers' history depth")."""
+STREAM_DEPTH = 5000
+"""Default history of the per-sample publishers (samples; 1 s at 5 kHz), the nodes'
+`stream_depth` parameter: a recorder lagging by up to that much stage time loses
+nothing. Deeper costs the other readers: a reliable reader that has fallen behind is
+repaired from up to `depth` samples and hears nothing new meanwhile, 20-30 s at the
+25000 used before and 1-4 s at 5000 on a loaded 2-core machine; 1000 lost 9 of 150,310
+recorded commands in a 30 s soak (docs/faults.md, "The deafness follows the writers'
+history depth")."""
+STREAM_DEPTH_MAX = 100_000
+"""20 s at 5 kHz: beyond it a lagging reader's repair would outlast any lease."""
+
+
+def stream_qos(depth: int = STREAM_DEPTH) -> QoSProfile:
+    """Publishers of the per-sample topics: reliable, `depth` samples deep. ValueError
+    naming the parameter for a depth outside 1..STREAM_DEPTH_MAX."""
+    if isinstance(depth, bool) or not isinstance(depth, int) or not (
+            1 <= depth <= STREAM_DEPTH_MAX):
+        raise ValueError(f"stream_depth {depth!r}: expected an integer number of samples "
+                         f"from 1 to {STREAM_DEPTH_MAX}")
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+
 
 TIME_MODES = ("lockstep", "realtime")
 

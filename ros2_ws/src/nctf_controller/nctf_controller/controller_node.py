@@ -24,7 +24,7 @@ import numpy as np
 import rclpy
 from nctf_common import cdr
 from nctf_common.node_main import run_node
-from nctf_common.qos import STREAM_QOS, TIME_MODES, control_loop_qos
+from nctf_common.qos import STREAM_DEPTH, TIME_MODES, control_loop_qos, stream_qos
 from nctf_msgs.msg import ControllerState, CurrentCommand, PositionReference, StageState
 from nctf_msgs.srv import GetRun, LoadNct, SetControllerMode, StartRun
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
@@ -61,8 +61,11 @@ PARAMS: dict[str, tuple[object, str, FloatingPointRange | None]] = {
     "state_every": (1, "publish controller/state every N samples", None),
     "time_mode": ("lockstep", "the simulator's time mode, lockstep or realtime: the "
                   "stage/state QoS (reliable, best effort); start-up only", None),
+    "stream_depth": (STREAM_DEPTH, "history of stage/current_command and controller/state "
+                     "(samples): how far a reliable reader may lag without loss; start-up "
+                     "only", None),
 }
-READ_ONLY = ("time_mode",)
+READ_ONLY = ("time_mode", "stream_depth")
 
 
 class ControllerNode(Node):
@@ -99,8 +102,9 @@ class ControllerNode(Node):
         self._restore: ControlSetup | None = None
         self._lock = threading.Lock()
 
-        self.pub_cmd = self.create_publisher(CurrentCommand, "stage/current_command", STREAM_QOS)
-        self.pub_state = self.create_publisher(ControllerState, "controller/state", STREAM_QOS)
+        stream = stream_qos(self.cfg["stream_depth"])
+        self.pub_cmd = self.create_publisher(CurrentCommand, "stage/current_command", stream)
+        self.pub_state = self.create_publisher(ControllerState, "controller/state", stream)
         self.create_subscription(
             StageState, "stage/state", self._on_state,
             control_loop_qos(time_mode), raw=True)
