@@ -43,50 +43,41 @@ def rss_kb(pid: int) -> int:
 
 
 class StageClock:
-    """The stage's /clock and stage/timing as heard by a client of its own, remade from a
-    new participant when it hears no /clock for `silence_s` of wall time: the lost-path
-    mode of docs/faults.md (a participant that hears nothing from the graph while a new
-    one does) once left the soak waiting for /clock without end. After `tries` new
-    participants without a /clock it gives up with TimeoutError (the stage has stopped)."""
+    """The stage's /clock and stage/timing as heard by a Listener of its own (renewed
+    when silent for `silence_s`, the lost-path mode of docs/faults.md, which once left the
+    soak waiting for /clock without end; TimeoutError after `tries` renewals: the stage
+    has stopped)."""
 
     def __init__(self, domain: int, silence_s: float = 15.0, tries: int = 3) -> None:
-        self.domain, self.silence_s, self.tries = domain, silence_s, tries
-        self.t: float | None = None  # newest stage time heard [s]
-        self.timing: list = []
-        self.renewals = 0
-        self._open()
-
-    def _open(self) -> None:
-        from nctf_bringup.client import GraphClient
+        from nctf_bringup.client import Listener
         from nctf_msgs.msg import TimingStats
         from rosgraph_msgs.msg import Clock
 
-        self.client = GraphClient(self.domain)
-        self.client.subscribe(Clock, "/clock", self._on_clock, depth=10)
-        self.client.subscribe(TimingStats, "stage/timing", self.timing.append, 100)
-        self._heard_wall = time.monotonic()
+        self.t: float | None = None  # newest stage time heard [s]
+        self.timing: list = []
+        self.listener = Listener(
+            domain, [(Clock, "/clock", self._on_clock, 10),
+                     (TimingStats, "stage/timing", self.timing.append, 100)],
+            silence_s, tries, "soak_clock",
+            log=lambda msg: print(f"soak: {msg}", file=sys.stderr, flush=True))
 
     def _on_clock(self, m) -> None:
         self.t = m.clock.sec + m.clock.nanosec * 1e-9
-        self._heard_wall = time.monotonic()
+
+    @property
+    def renewals(self) -> int:
+        return self.listener.renewals
 
     def poll(self, timeout_s: float) -> None:
         """Serve this client's callbacks for up to timeout_s; renew it if silent."""
-        self.client.executor.spin_once(timeout_sec=timeout_s)
-        if time.monotonic() - self._heard_wall <= self.silence_s:
-            return
-        if self.renewals >= self.tries:
-            raise TimeoutError(f"no /clock for {self.silence_s:.0f} s on each of "
-                               f"{self.renewals + 1} participants (stage time "
-                               f"{self.t if self.t is not None else 'never heard'})")
-        self.renewals += 1
-        print(f"soak: no /clock for {self.silence_s:.0f} s; listening from a new "
-              "participant", file=sys.stderr, flush=True)
-        self.client.close()
-        self._open()
+        try:
+            self.listener.poll(timeout_s)
+        except TimeoutError as exc:
+            heard = f"{self.t:.3f} s" if self.t is not None else "never heard"
+            raise TimeoutError(f"{exc} (stage time {heard})") from None
 
     def close(self) -> None:
-        self.client.close()
+        self.listener.close()
 
 
 def check_bag(bag: Path) -> dict:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import re
 import time
+import warnings
 
 import pytest
 from fault_helpers import (
@@ -29,7 +30,7 @@ from fault_helpers import (
 )
 from graph_helpers import Graph
 from nctf_bringup.bag.reader import BagReader
-from nctf_bringup.client import GraphClient
+from nctf_bringup.client import GraphClient, Listener
 from nctf_msgs.msg import TimingStats
 from nctf_msgs.srv import (
     ResetStage,
@@ -44,15 +45,20 @@ WATCHDOG = 50
 
 
 class TimingWatch:
-    """stage/timing from one subscription held for the whole test: one made at the
-    moment of asking must first be discovered, which under load took more than 10 s.
-    Its queue is one deep, so what waits in it while the test is not spinning is the
-    latest report, never a backlog of old ones."""
+    """stage/timing from one Listener held for the whole test (a participant of its own,
+    renewed after 10 s without a report: reports come every 0.1 s in realtime and every
+    resend in a lockstep hold). One made at the moment of asking must first be
+    discovered, which under load took more than 10 s; and a test's participant that went
+    deaf once failed the realtime controller test at its trip check, 60 s without a
+    report. Its queue is one deep, so what waits in it while the test is not spinning is
+    the latest report, never a backlog of old ones."""
 
-    def __init__(self, client) -> None:
-        self.client = client
+    def __init__(self, domain: int) -> None:
         self.got: list[TimingStats] = []
-        client.node.create_subscription(TimingStats, "stage/timing", self.got.append, 1)
+        self.listener = Listener(domain, [(TimingStats, "stage/timing", self.got.append, 1)],
+                                 silence_s=10.0, name="timing_watch",
+                                 log=lambda msg: warnings.warn(msg, RuntimeWarning,
+                                                               stacklevel=4))
 
     def next(self, timeout_s: float = 30.0) -> TimingStats:
         """The next report published after this call began (the queued one, older, is
@@ -60,25 +66,28 @@ class TimingWatch:
         n0 = -1
         while n0 != len(self.got):
             n0 = len(self.got)
-            self.client.executor.spin_once(timeout_sec=0.01)
+            self.listener.poll(0.01)
         end = time.monotonic() + timeout_s
         while len(self.got) <= n0:
             assert time.monotonic() < end, f"no stage/timing report in {timeout_s} s"
-            self.client.executor.spin_once(timeout_sec=0.05)
+            self.listener.poll(0.05)
         return self.got[-1]
 
     def latest(self) -> TimingStats | None:
         """The newest report received so far, after taking what waits (no blocking): for
         conditions checked while another subscription is spun."""
-        self.client.executor.spin_once(timeout_sec=0)
+        self.listener.poll(0.0)
         return self.got[-1] if self.got else None
+
+    def close(self) -> None:
+        self.listener.close()
 
 
 def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_resumes():
     with Graph("auto", nodes=("sim", "controller"), time_mode="realtime",
                sim_params={"watchdog_samples": WATCHDOG, "initial_position_m": 10e-3}) as g:
         client = GraphClient(g.domain)
-        timing = TimingWatch(client)
+        timing = TimingWatch(g.domain)
         watch = StateWatch(g.domain)
         try:
             # a move that would run into the upper end stop if nobody stopped it
@@ -155,6 +164,7 @@ def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_re
                           "commands from the new controller")
             assert all(g.alive().values())
         finally:
+            timing.close()
             watch.close()
             client.close()
 
@@ -163,7 +173,7 @@ def test_lockstep_controller_killed_holds_and_reports_then_restart_resumes():
     with Graph("auto", nodes=("sim", "controller"), time_mode="lockstep",
                sim_params={"lockstep_resend_s": 0.2}) as g:
         client = GraphClient(g.domain)
-        timing = TimingWatch(client)
+        timing = TimingWatch(g.domain)
         watch = StateWatch(g.domain)
         try:
             res = client.call(SetControllerMode, "controller/set_mode",
@@ -198,6 +208,7 @@ def test_lockstep_controller_killed_holds_and_reports_then_restart_resumes():
                           "lockstep resuming with the new controller")
             assert watch.states[-1][4] == ""
         finally:
+            timing.close()
             watch.close()
             client.close()
 
@@ -306,7 +317,7 @@ def test_recorder_killed_mid_recording_leaves_a_readable_bag_with_bounded_report
     with Graph("auto", nodes=("sim", "controller", "recorder"), time_mode="lockstep",
                params_files=[params]) as g:
         client = GraphClient(g.domain)
-        timing = TimingWatch(client)
+        timing = TimingWatch(g.domain)
         try:
             client.call(SetControllerMode, "controller/set_mode",
                         SetControllerMode.Request(mode="open_loop", current_a=0.0))
@@ -316,6 +327,7 @@ def test_recorder_killed_mid_recording_leaves_a_readable_bag_with_bounded_report
             time.sleep(0.5)
             k_after = timing.next().samples  # the stage was at most here at the kill
         finally:
+            timing.close()
             client.close()
     r = BagReader(bag)
     assert r.problems, "the damage must be reported"

@@ -63,8 +63,8 @@ def test_soak_clock_listener_renews_its_participant_then_says_the_stage_is_silen
     with domain_id() as dom:
         clock = soak.StageClock(dom, silence_s=0.3, tries=2)
         try:
-            with pytest.raises(TimeoutError, match="no /clock .* on each of 3 participants "
-                                                   r"\(stage time never heard\)"):
+            with pytest.raises(TimeoutError, match="nothing on /clock, stage/timing for 0.3 s "
+                                   r"on each of 3 participants \(stage time never heard\)"):
                 end = time.monotonic() + 30
                 while time.monotonic() < end:
                     clock.poll(0.05)

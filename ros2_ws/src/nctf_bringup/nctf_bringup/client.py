@@ -93,3 +93,56 @@ class GraphClient:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+class Listener:
+    """Subscriptions held on a participant of their own and made again on a new one when
+    none of them has heard anything for `silence_s` of wall time: the lost-path mode of
+    docs/faults.md, where a participant hears nothing from a running graph while a new
+    one does (the soak once waited for /clock without end, a fault test 60 s for
+    stage/timing). After `tries` renewals, silence raises TimeoutError: the publisher
+    itself has stopped. For slow periodic topics (the stage's /clock, stage/timing); a
+    renewal can lose what was sent meanwhile, so not for streams that must be complete.
+
+    subscriptions: (message type, topic, callback, depth) each."""
+
+    def __init__(self, domain: int, subscriptions: list[tuple[type, str, Callable, int]],
+                 silence_s: float = 15.0, tries: int = 3, name: str = "graph_listener",
+                 log: Callable[[str], None] | None = None) -> None:
+        self.domain, self.silence_s, self.tries, self.name = domain, silence_s, tries, name
+        self._subscriptions = list(subscriptions)
+        self._log = log
+        self.renewals = 0
+        """New participants made because the one before heard nothing."""
+        self._open()
+
+    def _open(self) -> None:
+        self.client = GraphClient(self.domain, self.name)
+        for msg_type, topic, callback, depth in self._subscriptions:
+            self.client.subscribe(msg_type, topic, self._heard(callback), depth)
+        self.heard_wall = time.monotonic()
+
+    def _heard(self, callback: Callable) -> Callable:
+        def on_message(msg) -> None:
+            self.heard_wall = time.monotonic()
+            callback(msg)
+        return on_message
+
+    def poll(self, timeout_s: float = 0.0) -> None:
+        """Serve one waiting message (waiting up to timeout_s); renew if silent."""
+        self.client.executor.spin_once(timeout_sec=timeout_s)
+        if time.monotonic() - self.heard_wall <= self.silence_s:
+            return
+        topics = ", ".join(t for _, t, _, _ in self._subscriptions)
+        if self.renewals >= self.tries:
+            raise TimeoutError(f"nothing on {topics} for {self.silence_s:g} s on each "
+                               f"of {self.renewals + 1} participants")
+        self.renewals += 1
+        if self._log is not None:
+            self._log(f"nothing on {topics} for over {self.silence_s:g} s; listening from a "
+                      "new participant")
+        self.client.close()
+        self._open()
+
+    def close(self) -> None:
+        self.client.close()
