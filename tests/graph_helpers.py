@@ -57,6 +57,24 @@ def domain_id() -> contextlib.AbstractContextManager[int]:
 
 
 @contextlib.contextmanager
+def own_context_node(name: str):
+    """A plain rclpy node on a context of its own (as another process's would be) on a
+    private domain: yields (domain, node); destroyed with its context afterwards."""
+    import rclpy
+    from rclpy.context import Context
+
+    with domain_id() as domain:
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=domain)
+        node = rclpy.create_node(name, context=ctx)
+        try:
+            yield domain, node
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown(context=ctx)
+
+
+@contextlib.contextmanager
 def in_process_node(make_node, args: list[str] | None = None):
     """A node of ours built in this process on a private domain (its callbacks called
     directly by the test, no DDS timing), destroyed with its context afterwards."""

@@ -13,14 +13,12 @@ import threading
 import time
 
 import pytest
-import rclpy
-from graph_helpers import domain_id
+from graph_helpers import own_context_node
 from nctf_bringup.client import GraphClient
 from nctf_controller.ros_stage import RosStage, StageError
 from nctf_controller.services import is_idempotent
 from nctf_msgs.srv import RunStep, SetControllerMode
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 
 SLOW_S = 6.0
@@ -29,10 +27,7 @@ SLOW_S = 6.0
 @pytest.fixture()
 def lossy_server():
     """Serves controller/set_mode and tuner/run_step; the first answer of each is slow."""
-    with domain_id() as domain:
-        ctx = Context()
-        rclpy.init(context=ctx, domain_id=domain)
-        node = rclpy.create_node("lossy_server", context=ctx)
+    with own_context_node("lossy_server") as (domain, node):
         seen: dict[str, int] = {}
         answered: list[int] = []
 
@@ -52,7 +47,7 @@ def lossy_server():
                             callback_group=group)
         node.create_service(RunStep, "tuner/run_step", lossy("run_step"),
                             callback_group=group)
-        executor = MultiThreadedExecutor(num_threads=4, context=ctx)
+        executor = MultiThreadedExecutor(num_threads=4, context=node.context)
         executor.add_node(node)
         spin = threading.Thread(target=lambda: executor.spin(), daemon=True)
         spin.start()
@@ -63,8 +58,6 @@ def lossy_server():
             while len(answered) < sum(seen.values()) and time.monotonic() < end:
                 time.sleep(0.1)
             executor.shutdown()
-            node.destroy_node()
-            rclpy.try_shutdown(context=ctx)
             spin.join(timeout=10)
 
 

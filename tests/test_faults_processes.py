@@ -103,21 +103,33 @@ def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_re
             watch.spin(1.5)
             # On a loaded machine the dead controller's last commands can reach the
             # simulator late (seen: taken 48 ticks after the sample they answer, 1.5 s
-            # of wall time after the kill). A command older than watchdog_samples is
-            # never taken, so once the simulator is 1 s of samples past the newest
-            # command this client saw, the last watchdog trip in its log is the final one.
+            # of wall time after the kill), and this client may not have seen them yet:
+            # its KEEP_ALL watch lags too. A command older than watchdog_samples (in
+            # samples) is never taken, so the final watchdog trip is the newest in the
+            # simulator's log that stays the newest while the stage runs on 1 s of
+            # samples past it. (Once, the simulator starved to ~150 ticks/s, a trip read
+            # when the watch was 1 s past the newest command it had seen was followed by
+            # another one, 500 ticks later, after a late command from the dead one.)
             newest = max(watch.commands)
             watch.spin_until(lambda: watch.states[-1][0] > newest + 5000, 60,
                              "1 s of samples after the dead controller's last command")
-            trips = re.findall(r"0 A at tick (\d+) \(last command, answering sample "
-                               r"(-?\d+), taken at tick (-?\d+)\)",
-                               proc(g, "sim").log.read_text())
-            n_trip, last_cmd, taken = (int(v) for v in trips[-1])
+
+            def final_trip() -> tuple[int, int, int]:
+                trips = re.findall(r"0 A at tick (\d+) \(last command, answering sample "
+                                   r"(-?\d+), taken at tick (-?\d+)\)",
+                                   proc(g, "sim").log.read_text())
+                return tuple(int(v) for v in trips[-1])
+
+            trip, seen = final_trip(), None
+            while trip != seen:
+                seen = trip
+                watch.spin_until(lambda t=trip: watch.states[-1][0] > t[0] + 5000, 60,
+                                 "1 s of samples after the trip")
+                trip = final_trip()
+            n_trip, last_cmd, taken = trip
             # watchdog_samples ticks after the tick that took the last command, 0 A is
             # commanded; the next sample shows it applied (one sample of computation delay)
-            assert n_trip - taken == WATCHDOG, trips[-1]
-            watch.spin_until(lambda: watch.states[-1][0] > n_trip + 5000, 60,
-                             "1 s of samples after the trip")
+            assert n_trip - taken == WATCHDOG, trip
             after = [s for s in watch.states if s[0] > n_trip]
             if after[0][0] == n_trip + 1:
                 assert after[0][2] == 0.0, after[:3]

@@ -9,26 +9,17 @@ from __future__ import annotations
 import time
 
 import pytest
-import rclpy
-from graph_helpers import domain_id
+from graph_helpers import own_context_node
 from nctf_bringup.client import Listener
-from rclpy.context import Context
 from std_msgs.msg import UInt64
 
 
 @pytest.fixture()
 def publisher():
     """(domain, publish(n)): sends UInt64 n on "probe", from a node of its own."""
-    with domain_id() as domain:
-        ctx = Context()
-        rclpy.init(context=ctx, domain_id=domain)
-        node = rclpy.create_node("probe_publisher", context=ctx)
+    with own_context_node("probe_publisher") as (domain, node):
         pub = node.create_publisher(UInt64, "probe", 10)
-        try:
-            yield domain, lambda n: pub.publish(UInt64(data=n))
-        finally:
-            node.destroy_node()
-            rclpy.try_shutdown(context=ctx)
+        yield domain, lambda n: pub.publish(UInt64(data=n))
 
 
 def poll_until(listener: Listener, cond, timeout_s: float, publish=None) -> None:

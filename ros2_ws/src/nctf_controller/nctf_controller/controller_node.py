@@ -40,7 +40,10 @@ from .stage import ControlSetup
 NODE_NAME = "nctf_controller"
 SAMPLE_PERIOD_S = 2e-4
 NO_STAGE_WARN_S = 10.0
-"""Wall time after start-up at which a controller that has heard no stage sample says so."""
+"""Wall time after start-up at which a controller that has heard no stage sample says so;
+then the period of its checks until one comes."""
+NO_STAGE_RESUBSCRIBE = 3
+"""Times stage/state is subscribed again while a publisher is matched and nothing comes."""
 MAX_TRACES = 8  # finished run traces kept for get_run
 
 _GAIN = FloatingPointRange(from_value=0.0, to_value=1e9, step=0.0)
@@ -93,6 +96,7 @@ class ControllerNode(Node):
         self.last_cmd = 0.0
         self.last_resets = -1  # StageState.reset_count of sample last_k
         self._stage_seen = False  # for the one "first stage sample" log line
+        self._warned_no_stage = False
         self.last_sample_wall = time.monotonic()
         self._armed_wall = self.last_sample_wall
         self._state_every = int(self.cfg["state_every"])
@@ -105,29 +109,47 @@ class ControllerNode(Node):
         stream = stream_qos(self.cfg["stream_depth"])
         self.pub_cmd = self.create_publisher(CurrentCommand, "stage/current_command", stream)
         self.pub_state = self.create_publisher(ControllerState, "controller/state", stream)
-        self.create_subscription(
-            StageState, "stage/state", self._on_state,
-            control_loop_qos(time_mode), raw=True)
+        self._state_sub = self._subscribe_stage()
+        self._resubscribed = 0
         self.create_subscription(PositionReference, "reference", self._on_reference, 10)
         self.create_service(SetControllerMode, "controller/set_mode", self._on_set_mode)
         self.create_service(LoadNct, "controller/load_nct", self._on_load_nct)
         self.create_service(StartRun, "controller/start_run", self._on_start_run)
         self.create_service(GetRun, "controller/get_run", self._on_get_run)
-        self._no_stage_timer = self.create_timer(NO_STAGE_WARN_S, self.warn_if_no_stage)
+        self._no_stage_timer = self.create_timer(NO_STAGE_WARN_S, self.check_stage_heard)
         self.get_logger().info("nctf_controller up: mode idle, no NCT loaded")
 
-    def warn_if_no_stage(self) -> str | None:
-        """Once, NO_STAGE_WARN_S after start-up: the warning (also returned) if no stage
-        sample has come. A restarted controller that heard nothing from the simulator
-        (docs/faults.md) used to log only that it was up."""
-        self._no_stage_timer.cancel()
-        if self._stage_seen:
-            return None
-        msg = (f"no stage/state sample {NO_STAGE_WARN_S:.0f} s after start-up: the "
-               "simulator is not running on this ROS_DOMAIN_ID, is held (lockstep, between "
-               "runs), or its samples do not reach this node")
-        self.get_logger().warn(msg)
-        return msg
+    def _subscribe_stage(self):
+        return self.create_subscription(
+            StageState, "stage/state", self._on_state,
+            control_loop_qos(self.cfg["time_mode"]), raw=True)
+
+    def check_stage_heard(self) -> list[str]:
+        """Every NO_STAGE_WARN_S until the first stage sample: what it logged (returned
+        for the tests). The first time, a warning; each time a stage/state publisher is
+        matched and still nothing came, the subscription is made again (at most
+        NO_STAGE_RESUBSCRIBE times): a controller restarted after a SIGKILL was seen to
+        hear nothing for 60-120 s while a second replacement heard at once (docs/faults.md,
+        "Controller dies")."""
+        if self._stage_seen or self._resubscribed >= NO_STAGE_RESUBSCRIBE:
+            self._no_stage_timer.cancel()
+            return []
+        said = []
+        if not self._warned_no_stage:
+            self._warned_no_stage = True
+            said.append(f"no stage/state sample {NO_STAGE_WARN_S:.0f} s after start-up: "
+                        "the simulator is not running on this ROS_DOMAIN_ID, is held "
+                        "(lockstep, between runs), or its samples do not reach this node")
+        matched = self._state_sub.get_publisher_count()
+        if matched:
+            self.destroy_subscription(self._state_sub)
+            self._state_sub = self._subscribe_stage()
+            self._resubscribed += 1
+            said.append(f"stage/state: {matched} publisher(s) matched and no sample yet; "
+                        f"subscribed again ({self._resubscribed} of {NO_STAGE_RESUBSCRIBE})")
+        for msg in said:
+            self.get_logger().warn(msg)
+        return said
 
     # -- per sample -----------------------------------------------------------------
     def _on_state(self, data: bytes) -> None:
