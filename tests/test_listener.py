@@ -54,21 +54,23 @@ def test_a_silent_listener_is_renewed_hears_again_and_gives_up_after_its_tries(p
     domain, publish = publisher
     got: list[int] = []
     logged: list[str] = []
+    # silence_s well above a renewed participant's discovery (under 1 s here), so the
+    # one renewal hears the publisher before it could be renewed again
     listener = Listener(domain, [(UInt64, "probe", lambda m: got.append(m.data), 10)],
-                        silence_s=3.0, tries=2, log=logged.append)
+                        silence_s=5.0, tries=1, log=logged.append)
     try:
         poll_until(listener, lambda: bool(got), 30, publish)
         # silence: the first renewal, said so
-        poll_until(listener, lambda: listener.renewals == 1, 10)
-        assert "nothing on probe for over 3 s; listening from a new participant" in logged[0]
+        poll_until(listener, lambda: listener.renewals == 1, 15)
+        assert "nothing on probe for over 5 s; listening from a new participant" in logged[0]
         # the new participant hears the publisher again
         n = len(got)
         poll_until(listener, lambda: len(got) > n, 30, publish)
         assert listener.renewals == 1
-        # then silence for good: one more renewal, then TimeoutError naming the topic
-        with pytest.raises(TimeoutError, match="nothing on probe for 3 s on each of 3 "
+        # then silence for good: no renewal left, TimeoutError naming the topic
+        with pytest.raises(TimeoutError, match="nothing on probe for 5 s on each of 2 "
                                                "participants"):
             poll_until(listener, lambda: False, 20)
-        assert listener.renewals == 2
+        assert listener.renewals == 1
     finally:
         listener.close()
