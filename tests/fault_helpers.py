@@ -84,9 +84,9 @@ def controller_link_report(g) -> str:
 
 
 def restart_until(g, key: str, spin_until_fn, after_start: Callable[[], Callable[[], bool]],
-                  what: str, patience_s: float = 60.0, timeout_s: float = 120.0) -> int:
+                  what: str, patience_s: float = 60.0, timeout_s: float = 120.0) -> None:
     """Restart node `key` and spin (spin_until_fn(cond, timeout_s, what)) until the
-    condition that `after_start()` returns holds; returns how many starts it took.
+    condition that `after_start()` returns holds.
 
     A replacement that shows nothing in `patience_s` is killed and started once more,
     with a warning giving what the logs say (controller_link_report): over shared memory
@@ -98,7 +98,7 @@ def restart_until(g, key: str, spin_until_fn, after_start: Callable[[], Callable
         cond = after_start()
         try:
             spin_until_fn(cond, patience_s if start == 1 else timeout_s, what)
-            return start
+            return
         except TimeoutError as exc:
             said = controller_link_report(g) if key == "controller" else \
                 newest_start_log(g, key)[-500:]
@@ -107,7 +107,6 @@ def restart_until(g, key: str, spin_until_fn, after_start: Callable[[], Callable
             warnings.warn(f"{exc} after restarting {key}; {said}; killing it and starting "
                           "another", RuntimeWarning, stacklevel=2)
             kill(g, key)
-    raise AssertionError("unreachable")
 
 
 def open_loop_in_background(domain: int, record_s: float, started_within_s: float = 90.0,

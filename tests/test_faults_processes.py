@@ -107,9 +107,10 @@ def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_re
             # its KEEP_ALL watch lags too. A command older than watchdog_samples (in
             # samples) is never taken, so the final watchdog trip is the newest in the
             # simulator's log that stays the newest while the stage runs on 1 s of
-            # samples past it. (Once, the simulator starved to ~150 ticks/s, a trip read
-            # when the watch was 1 s past the newest command it had seen was followed by
-            # another one, 500 ticks later, after a late command from the dead one.)
+            # samples past it. (Once, with the simulator starved to ~150 ticks/s, the
+            # newest trip 1 s past the newest command this watch had seen was followed by
+            # another, 500 ticks later, after the dead one's last command: late by the wall
+            # clock, in time by the stage's.)
             newest = max(watch.commands)
             watch.spin_until(lambda: watch.states[-1][0] > newest + 5000, 60,
                              "1 s of samples after the dead controller's last command")

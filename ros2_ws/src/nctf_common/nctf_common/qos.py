@@ -13,7 +13,8 @@ repaired from up to `depth` samples and hears nothing new meanwhile, 20-30 s at 
 recorded commands in a 30 s soak (docs/faults.md, "The deafness follows the writers'
 history depth")."""
 STREAM_DEPTH_MAX = 100_000
-"""20 s at 5 kHz: beyond it a lagging reader's repair would outlast any lease."""
+"""20 s at 5 kHz: a bound chosen, not measured (25000 already left lagging readers deaf
+for 20-30 s)."""
 
 
 def stream_qos(depth: int = STREAM_DEPTH) -> QoSProfile:
