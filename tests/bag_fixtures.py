@@ -73,8 +73,9 @@ def write_step_bag(folder: Path, n: int = 3000, first_index: int = 500,
     x[lead:lead + run_n] = step_signal(run_n, x0, h)
     x[lead + run_n:] = x[lead + run_n - 1]
     run = x[lead:lead + run_n]
+    saturated = np.arange(lead, lead + run_n) % 11 == 0  # as the StageStates below say
     live = dataclasses.asdict(step_metrics(np.arange(run_n) * T, run, run[0], run[0] + h,
-                                           band_m=band))
+                                           band_m=band, saturated=saturated))
     live = json.loads(json.dumps(live))  # tuples become lists, as through YAML
     params = {"start_index": first_index + lead, "n_samples": run_n, "height_m": h,
               "x0_m": x0, "target_m": x0 + h, "band_m": band, "mode": "nctf",

@@ -152,7 +152,8 @@ def main() -> int:
     ref = np.full(n, x0)
     ref[n_lead:] = x0 + h
     run_pos = x[n_lead:n_lead + run_n]
-    live = step_metrics(np.arange(run_n) * T, run_pos, run_pos[0], run_pos[0] + h, band_m=band)
+    live = step_metrics(np.arange(run_n) * T, run_pos, run_pos[0], run_pos[0] + h, band_m=band,
+                        saturated=np.zeros(run_n, dtype=bool))  # StageState's default
     live_d = json.loads(json.dumps(dataclasses.asdict(live)))  # tuples -> lists, as YAML
 
     st, tr, cc, cs = StageState(), StageTruth(), CurrentCommand(), ControllerState()

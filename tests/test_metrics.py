@@ -33,6 +33,27 @@ def test_overshoot_rise_time_and_final_error_of_a_known_step():
     assert m.final_error_m == pytest.approx(2e-9 + 3e-9, rel=1e-6)  # last sample is odd
 
 
+@pytest.mark.parametrize("h", [H, -H])
+def test_time_at_the_limit_counts_only_from_the_first_arrival_at_the_target(h):
+    t, x = overshooting_step(h=h)
+    # the ramp reaches h - 10 nm at t = 0.99 s, so sample 99 (t = 0.99 s) is the first
+    # within the band (from the 1 um step's side: 10 nm short or beyond); saturated
+    # samples 0-49 (reaching), 120-129 and 500-504
+    sat = np.zeros(t.size, dtype=bool)
+    sat[:50] = sat[120:130] = sat[500:505] = True
+    m = step_metrics(t, x, 2e-3, 2e-3 + h, saturated=sat)
+    assert m.limit_after_arrival_s == pytest.approx(15 * 0.01, rel=1e-9)
+    sat[98] = True  # one sample short of the band: still reaching
+    assert step_metrics(t, x, 2e-3, 2e-3 + h, saturated=sat
+                        ).limit_after_arrival_s == pytest.approx(0.15, rel=1e-9)
+    sat[99] = True
+    assert step_metrics(t, x, 2e-3, 2e-3 + h, saturated=sat
+                        ).limit_after_arrival_s == pytest.approx(0.16, rel=1e-9)
+    assert step_metrics(t, x, 2e-3, 2e-3 + h).limit_after_arrival_s is None
+    with pytest.raises(ValueError, match="one entry per sample"):
+        step_metrics(t, x, 2e-3, 2e-3 + h, saturated=sat[:-1])
+
+
 def test_settling_time_is_first_sample_from_which_the_band_holds():
     t, x = overshooting_step()
     # error on the way down is 0.2 um (2 - t) / 0.8: within 6 nm (ripple max 5 nm) from

@@ -280,6 +280,19 @@ def test_build_nct_refuses_a_join_outside_the_branch():
         build_nct(t, x, v, cur, e_join=1.0)
 
 
+def test_build_nct_refuses_a_join_below_the_smallest_measured_error():
+    """There the edge rate would be held and alpha = rate / e_join grow without bound
+    (a 1 pm join gave alpha near 1e8 1/s before this was refused)."""
+    t, x, v, cur, _ = synthetic_run()
+    with pytest.raises(ValueError, match=r"e_join 1e-12 m must lie inside the measured"):
+        build_nct(t, x, v, cur, e_join=1e-12)
+
+
+def test_a_nan_error_is_refused_by_name_not_an_index_error():
+    with pytest.raises(ValueError, match="NaN error"):
+        example_nct().rate(math.nan)
+
+
 def test_build_nct_refuses_join_factor_below_one():
     t, x, v, cur, _ = synthetic_run()
     with pytest.raises(ValueError, match="join_factor"):

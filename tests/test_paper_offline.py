@@ -14,9 +14,42 @@ from nctf_controller.procedure import ProcedureConfig, fig9_mean_gap, run_proced
 from nctf_controller.stage import InProcessStage
 
 
+class WarmthLoggingStage(InProcessStage):
+    """Notes the plant's warm-up state (0 cold, 1 warm) at the start of every run, and the
+    tag each run was observed under."""
+
+    def __init__(self, plant: BallscrewPlant) -> None:
+        super().__init__(plant)
+        self.runs: list[tuple[float, str]] = []  # (warmth at the start, tag)
+
+    def run(self, setup, reference_m):
+        self.runs.append((self.plant.warmth, ""))
+        return super().run(setup, reference_m)
+
+    def observe(self, kind, params, record, result):
+        self.runs[-1] = (self.runs[-1][0], params.get("tag") or kind)
+
+
 @pytest.fixture(scope="module")
-def res():
-    return run_procedure(InProcessStage(BallscrewPlant(seed=1)), ProcedureConfig())
+def stage():
+    s = WarmthLoggingStage(BallscrewPlant(seed=1))
+    s.res = run_procedure(s, ProcedureConfig())
+    return s
+
+
+@pytest.fixture(scope="module")
+def res(stage):
+    return stage.res
+
+
+def test_the_runs_compared_for_warmth_start_from_the_cold_stage(stage):
+    """Both Fig. 13 runs and the "cold" staircase run on Table 1 friction; the warm
+    staircase on a stage the warm-up took most of the way (physics.md: 1 - exp(-E/300 J))."""
+    warmth = {tag: w for w, tag in stage.runs}
+    assert warmth["fig13:without"] == warmth["fig13:with"] == warmth["fig16:cold"] == 0.0
+    assert warmth["fig16:warm"] > 0.9
+    # the runs before warm the stage (so the cold start is the procedure's doing)
+    assert warmth["fig11:C"] > 0.1
 
 
 def test_open_loop_identifies_alpha_and_K_near_paper(res):
@@ -68,10 +101,21 @@ def test_fig16_5nm_staircase_resolved_cold_and_warm_with_the_same_controller(res
     assert res.warmth_after_warm_up > 0.9
 
 
+def test_fig13_with_antiwindup_the_current_saturates_only_while_reaching(res):
+    """Paper: "the antiwindup better utilizes the driving force, saturating only during
+    the reaching phase". Without it the wound-up integral drives the stage at the limit
+    on every swing about the target."""
+    aw, no_aw = res.fig13["with"], res.fig13["without"]
+    assert aw.metrics.limit_after_arrival_s == 0.0
+    # the reaching phase does saturate (from sample 2: the computation delay)
+    assert aw.record.saturated[2:100].all()
+    assert no_aw.metrics.limit_after_arrival_s > 0.2  # s: most of the 0.7 s of swings
+
+
 @pytest.mark.xfail(strict=True, reason=(
     "not reproduced: without antiwindup braking winds the integrator the other way (KI*I "
     "about -390 A at the first stop) and the error swings by mm for 0.7 s before it first "
-    "enters +/-10 nm (about 0.95 s against 0.5 s); the paper reports no change; "
+    "enters +/-10 nm (about 0.9 s against 0.5 s); the paper reports no change; "
     "scripts/fig13_study.py (--trace) shows why and the ratio growing with the overshoot"))
 def test_fig13_time_to_reach_10nm_is_about_unchanged_by_the_antiwindup(res):
     ta = res.fig13["without"].metrics.reach_time_s
@@ -84,6 +128,6 @@ def test_paper_table_meets_every_claim_but_the_fig13_timing(res):
     from nctf_controller.procedure import paper_table
 
     rows = paper_table(summarise(res))
-    assert len(rows) == 17
+    assert len(rows) == 18
     assert [r.quantity for r in rows if not r.meets] == [
         "Fig. 13 time to reach +/-10 nm without/with [ms]"]

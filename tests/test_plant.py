@@ -156,6 +156,19 @@ def test_amplifier_clips_current_and_voltage():
     plant.step(6.0)
     s = plant.sample()
     assert s.current_a == pytest.approx((45.0 - 0.086 * 400.0) / 2.0, rel=1e-9)
+    assert s.saturated
+
+
+@pytest.mark.parametrize("command_a, saturated", [(6.0, True), (-6.0, True), (5.999, False)])
+def test_the_saturated_flag_is_set_at_the_current_limit_not_only_beyond_it(command_a,
+                                                                          saturated):
+    """A controller clips its own output to exactly 6 A, so a flag raised only when the
+    amplifier cuts the command would never show the current-saturated reaching phase."""
+    plant = BallscrewPlant(StageParams(), warm_up_energy_j=0.0)
+    plant.step(command_a)
+    plant.step(command_a)  # delay of one sample
+    s = plant.sample()
+    assert s.current_a == command_a and s.saturated is saturated
 
 
 def test_non_finite_command_and_bad_reset_are_refused_with_a_message():

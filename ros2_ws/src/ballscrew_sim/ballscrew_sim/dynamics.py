@@ -135,8 +135,8 @@ def drive_sample(s, z, cmd_a, amp, ad, bd, ad_half, bd_half, fr, n_sub, h):
     """One sample of the drive: amplifier limits, then the mechanics (see integrate_sample).
 
     amp = [Km, current limit, voltage limit, back EMF, winding resistance, Csd, T].
-    Returns (z, applied current [A], saturated, mean friction torque [N m],
-    friction energy dissipated over the sample [J]).
+    Returns (z, applied current [A], saturated (at the current limit, or the command cut
+    by either limit), mean friction torque [N m], friction energy of the sample [J]).
     """
     km, i_max, v_max, ke, res, csd, t_s = amp[0], amp[1], amp[2], amp[3], amp[4], amp[5], amp[6]
     w0 = s[1]
@@ -147,4 +147,5 @@ def drive_sample(s, z, cmd_a, amp, ad, bd, ad_half, bd_half, fr, n_sub, h):
     z, tf = integrate_sample(s, z, km * i, ad, bd, ad_half, bd_half, fr, n_sub, h)
     w_mean = 0.5 * (w0 + s[1])
     energy = (abs(tf * w_mean) + csd * w_mean * w_mean) * t_s
-    return z, i, i != cmd_a, tf, energy
+    # at a limit: the current at +/-i_max (a command of exactly 6 A is at it too) or cut
+    return z, i, i != cmd_a or abs(i) >= i_max, tf, energy

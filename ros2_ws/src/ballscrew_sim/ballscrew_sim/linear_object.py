@@ -79,7 +79,7 @@ class LinearObjectPlant:
             self._current, self._saturated = 0.0, False
             return
         i = min(max(cmd, -p.current_limit_a), p.current_limit_a)
-        self._current, self._saturated = i, i != cmd
+        self._current, self._saturated = i, i != cmd or abs(i) >= p.current_limit_a
         self.state = self._ad @ self.state + self._bd * i
         x = float(self.state[0])
         if not p.travel_min_m <= x <= p.travel_max_m:

@@ -183,6 +183,16 @@ SECTION6_TFMAX_NM = (0.0, 0.023, 0.046, 0.138)
 """Coulomb friction values of the paper's Section 6, Case 2 [N m]."""
 
 
+def condition_warms_up(name: str) -> bool:
+    """Whether a stage in friction condition `name` still warms up as it runs.
+
+    Only "cold" does. "warm" is already where the warm-up ends, and a Section 6 object or
+    explicit values are frictions the user chose: warming those by the cold stage's
+    factors would take them past the paper's warm state or away from what was asked.
+    """
+    return name == "cold"
+
+
 def friction_condition(base: StageParams, name: str) -> StageParams:
     """Stage parameters for a named friction condition.
 

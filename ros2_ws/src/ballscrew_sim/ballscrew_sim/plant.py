@@ -39,7 +39,8 @@ class StageSample:
     current_a: float
     """Current applied over the interval that ended at this sample [A]."""
     saturated: bool
-    """The amplifier clipped that current (current or voltage limit)."""
+    """The amplifier was at a limit over that interval: the current at +/-6 A, or the
+    command cut by the current or the voltage limit."""
     fault: str
     theta_rad: float
     omega_rad_s: float

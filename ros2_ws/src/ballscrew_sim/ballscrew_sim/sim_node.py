@@ -46,7 +46,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
-from .params import StageParams, flat_params, friction_condition, from_flat
+from .params import StageParams, condition_warms_up, flat_params, friction_condition, from_flat
 from .plant import FAULT_NUMERICAL, BallscrewPlant
 
 NODE_NAME = "ballscrew_sim"
@@ -197,9 +197,13 @@ class SimNode(Node):
 
     def _build_plant(self, condition: str) -> BallscrewPlant:
         base = from_flat(self._stage_values())
+        return self._plant_for(friction_condition(base, condition), condition_warms_up(condition))
+
+    def _plant_for(self, params: StageParams, warms_up: bool) -> BallscrewPlant:
+        """A plant with this node's seed; it warms up (warm_up_energy_j) only if asked."""
         return BallscrewPlant(
-            friction_condition(base, condition), seed=int(self.cfg["seed"]),
-            warm_up_energy_j=float(self.cfg["warm_up_energy_j"]),
+            params, seed=int(self.cfg["seed"]),
+            warm_up_energy_j=float(self.cfg["warm_up_energy_j"]) if warms_up else 0.0,
         )
 
     # -- publishing -----------------------------------------------------------------
@@ -444,8 +448,9 @@ class SimNode(Node):
             return res
         with self._lock:
             x = self.plant.sample().x_m
-            self.plant = BallscrewPlant(params, seed=self.plant.seed,
-                                        warm_up_energy_j=self.plant.warm_up_energy_j)
+            self.plant = self._plant_for(
+                params, condition_warms_up(name) and not req.override_values)
+            self._params_dirty = False  # the new plant has the current parameters
             self.plant.reset(min(max(x, params.travel_min_m), params.travel_max_m))
             self._condition = name
             self._after_reset()
@@ -454,7 +459,9 @@ class SimNode(Node):
         res.success, res.condition = True, name
         res.tfmax_n_m = params.friction.coulomb_nm
         res.csd_n_m_s_per_rad = params.viscous_nms_per_rad
-        res.message = f"friction {name}: Tfmax {res.tfmax_n_m} N m, Csd {res.csd_n_m_s_per_rad}"
+        res.message = (f"friction {name}: Tfmax {res.tfmax_n_m} N m, Csd {res.csd_n_m_s_per_rad}"
+                       + ("; warms up as it runs" if self.plant.warm_up_energy_j > 0.0
+                          else "; held"))
         return res
 
 

@@ -442,7 +442,7 @@ class LimitPoint:
         Smallest zeta found unstable above the stable ones; nan if no zeta is stable
         (the search walked down below 1e-3), inf if stable up to 5 zeta_prac.
     zeta_stable : float
-        Largest zeta found stable (0 if none).
+        Largest zeta found stable (nan if none).
     status : str
         "limit", "no stable zeta" or "stable up to zeta_max".
     zeta_linear_macro : float
@@ -493,7 +493,7 @@ def limit_point(design: ObjectDesign, omega_n_T: float, cfg: StudyConfig) -> Lim
     p = ex.stability_limit_search(stage, nct, design.K, omega_n_T, zp, 5.0 * zp,
                                   step_m=cfg.step_m, start_m=cfg.start_m,
                                   duration_s=cfg.trial_s, rel_tol=cfg.limit_rel_tol)
-    if p.zeta_stable == 0.0:
+    if math.isnan(p.zeta_stable):
         limit, status = math.nan, "no stable zeta"
     elif math.isinf(p.zeta_limit):
         limit, status = math.inf, "stable up to zeta_max"

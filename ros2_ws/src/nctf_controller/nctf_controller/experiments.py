@@ -224,8 +224,9 @@ def ultimate_gain_search(
 class StabilityLimitPoint:
     omega_n_T: float
     zeta_limit: float
-    """Smallest zeta found unstable with the full PI NCTF."""
+    """Smallest zeta found unstable with the full PI NCTF (inf if none up to zeta_max)."""
     zeta_stable: float
+    """Largest zeta found stable; nan if none was (every zeta down to 1e-3 oscillated)."""
 
 
 def stability_limit_search(
@@ -242,6 +243,9 @@ def stability_limit_search(
     min_amplitude_m: float = 30e-9,
 ) -> StabilityLimitPoint:
     """Fix omega_n*T and raise zeta with the PI NCTF (Eq. 3 gains) until instability."""
+    if not (0.0 < zeta_start < zeta_max and math.isfinite(zeta_max)):
+        raise ValueError(f"need 0 < zeta_start < zeta_max < inf, got {zeta_start!r}, "
+                         f"{zeta_max!r}")
     T = stage.sample_period_s
     omega_n = omega_n_T / T
     alpha = nct.alpha
@@ -262,7 +266,7 @@ def stability_limit_search(
         while unstable(lo):
             hi, lo = lo, lo / 1.5
             if lo < 1e-3:
-                return StabilityLimitPoint(omega_n_T, hi, 0.0)
+                return StabilityLimitPoint(omega_n_T, hi, math.nan)
     else:
         bracket = _bracket_up(unstable, zeta_start, zeta_max)
         if bracket is None:
@@ -328,7 +332,8 @@ def step_test(
     if rec.fault:
         raise RuntimeError(f"step test ended in a stage fault: {rec.fault}")
     x0 = float(rec.laser_m[0])
-    m = step_metrics(rec.t_s, rec.laser_m, x0, x0 + height_m, band_m=band_m)
+    m = step_metrics(rec.t_s, rec.laser_m, x0, x0 + height_m, band_m=band_m,
+                     saturated=rec.saturated)
     stage.observe("step", {"height_m": height_m, "x0_m": x0, "target_m": x0 + height_m,
                            "band_m": band_m, "tag": tag, **_setup_params(setup)}, rec,
                   asdict(m))
@@ -391,12 +396,18 @@ def warm_up_run(
     duration_s: float = 40.0,
     centre_m: float = 27.5e-3,
     progress: Progress = _quiet,
+    travel_m: tuple[float, float] = (0.0, 55e-3),
 ) -> RunRecord:
-    """Section 5's warm-up: a sinusoidal reference (20 mm, 0.6 Hz, 40 s by default)."""
+    """Section 5's warm-up: a sinusoidal reference (20 mm, 0.6 Hz, 40 s by default).
+
+    The sweep centre_m +/- amplitude_m must lie inside `travel_m` (m, the paper's 55 mm),
+    checked before the run rather than found as an end-stop fault after it."""
     T = stage.sample_period_s
     n = samples(duration_s, T)
-    if abs(amplitude_m) > 27e-3:
-        raise ValueError("warm-up amplitude beyond the 55 mm travel")
+    low, high = centre_m - abs(amplitude_m), centre_m + abs(amplitude_m)
+    if not (travel_m[0] <= low and high <= travel_m[1]):
+        raise ValueError(f"warm-up sweep [{low!r}, {high!r}] m leaves the travel "
+                         f"[{travel_m[0]!r}, {travel_m[1]!r}] m")
     stage.move_to_rest(centre_m)
     # The sine is held for WARM_UP_HOLD samples (2 ms): the same reference in-process and
     # through the graph, where it travels as change points.

@@ -45,6 +45,11 @@ class StepMetrics:
         Time from t[0] to the first sample with |error| <= band (s), whether or not it
         stays there (the paper's "time to reduce the error to less than 10 nm", Fig. 13);
         None if never.
+    limit_after_arrival_s : float or None
+        Time at the amplifier's limit (s) from the first sample at or past the target, or
+        within the band, to the end of the record; None when no saturation record was
+        given. The paper's Fig. 13: with the antiwindup "saturating only during the
+        reaching phase", i.e. 0.
     """
 
     step_m: float
@@ -58,6 +63,7 @@ class StepMetrics:
     final_error_m: float
     steady_window_s: tuple[float, float]
     reach_time_s: float | None = None
+    limit_after_arrival_s: float | None = None
 
 
 def _arrays(t, x) -> tuple[np.ndarray, np.ndarray]:
@@ -91,6 +97,7 @@ def step_metrics(
     target: float,
     band_m: float = 10e-9,
     steady_fraction: float = 0.1,
+    saturated: np.ndarray | None = None,
 ) -> StepMetrics:
     """Metrics of a step from ``x0`` to ``target`` (m) whose reference steps at ``t[0]``.
 
@@ -105,6 +112,9 @@ def step_metrics(
     steady_fraction : float
         The steady-state window is the last ``steady_fraction`` of the record's
         duration: samples with ``t >= t[-1] - steady_fraction * (t[-1] - t[0])``.
+    saturated : array_like of bool, optional
+        Per sample, the amplifier was at its limit; gives ``limit_after_arrival_s``
+        (each such sample counts one sample period, t[1] - t[0]).
 
     Returns
     -------
@@ -136,6 +146,14 @@ def step_metrics(
     reach = float(t[inside[0]] - t[0]) if inside.size else None
     t_start = float(t[-1] - steady_fraction * (t[-1] - t[0]))
     w = err[t >= t_start]
+    limit_after = None
+    if saturated is not None:
+        sat = np.asarray(saturated, dtype=bool).ravel()
+        if sat.size != t.size:
+            raise ValueError("saturated must have one entry per sample")
+        arrived = np.flatnonzero(math.copysign(1.0, h) * err <= band_m)
+        after = sat[arrived[0]:] if arrived.size else sat[:0]
+        limit_after = float(np.count_nonzero(after) * (t[1] - t[0]))
     return StepMetrics(
         step_m=h,
         overshoot=over,
@@ -148,6 +166,7 @@ def step_metrics(
         final_error_m=float(err[-1]),
         steady_window_s=(t_start, float(t[-1])),
         reach_time_s=reach,
+        limit_after_arrival_s=limit_after,
     )
 
 

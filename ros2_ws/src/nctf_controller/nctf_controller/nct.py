@@ -96,6 +96,8 @@ class Nct:
         if a >= el[-1]:
             r = self._r[-1]
         else:
+            if a != a:
+                raise ValueError("NCT rate of a NaN error")
             i = bisect_right(el, a) - 1
             r = self._r[i] + self._s[i] * (a - el[i])
         return -r if e > 0.0 else r
@@ -319,9 +321,13 @@ def build_nct(
         e_join = join_factor * circling
     e_join = float(e_join)
     e_top = float(e_sorted[-1])
-    if not (0.0 < e_join < e_top):
+    e_low = float(e_sorted[0])
+    if not (e_low <= e_join < e_top):
+        # below the smallest measured error the rate would be the edge rate held, and
+        # alpha = rate / e_join would grow without bound
         raise ValueError(
-            f"e_join {e_join!r} m must lie inside the measured branch (0, {e_top!r}) m"
+            f"e_join {e_join!r} m must lie inside the measured branch [{e_low!r}, "
+            f"{e_top!r}) m"
         )
     r_join = float(np.interp(e_join, e_sorted, r_iso))
     if r_join <= 0.0:

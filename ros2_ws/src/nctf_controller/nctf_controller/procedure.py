@@ -136,6 +136,9 @@ def run_procedure(
     if cfg.steps:
         progress("Fig. 13 antiwindup on/off, 20 mm", 0.4)
         for name, aw in (("without", False), ("with", True)):
+            # both from the cold stage: the run without antiwindup alone warms it by a
+            # tenth of the warm-up, which would otherwise favour the run after it
+            stage.move_to_rest(cfg.start_m, cold=True)
             res.fig13[name] = ex.step_test(
                 stage, ex.nctf_setup(C, nct, aw), cfg.antiwindup_step_m,
                 step_duration_s(cfg.antiwindup_step_m) + 0.6, start_m=cfg.start_m,
@@ -148,6 +151,7 @@ def run_procedure(
         progress("Fig. 16 5 nm staircase, cold", 0.7)
         stair = dict(step_m=cfg.staircase_step_m, n_steps=cfg.staircase_steps,
                      dwell_s=cfg.staircase_dwell_s, start_m=cfg.start_m)
+        stage.move_to_rest(cfg.start_m, cold=True)  # "cold": Table 1 friction, as named
         res.fig16_cold = ex.staircase_test(stage, ex.nctf_setup(C, nct), **stair,
                                            tag="fig16:cold")
         progress(f"warm-up {cfg.warm_up_duration_s:.0f} s", 0.75)
@@ -247,6 +251,12 @@ def paper_table(s: PaperSummary) -> list[TableRow]:
                              f"{_ms(ta)} / {_ms(tb)}",
                              ta is not None and tb is not None and abs(ta - tb) <= 0.2 * tb,
                              "within 20%"))
+        la, lb = no_aw.limit_after_arrival_s, aw.limit_after_arrival_s
+        if la is not None and lb is not None:
+            rows.append(TableRow(
+                "Fig. 13 current at its limit after first reaching the target, "
+                "without/with [ms]", "with: only while reaching", f"{_ms(la)} / {_ms(lb)}",
+                lb == 0.0 and la > 0.0, "0 with, > 0 without"))
     for h, m in s.fig15.items():
         ok = m.settling_time_s is not None and abs(m.steady_state_error_m) < 10e-9
         rows.append(TableRow(f"Fig. 15 step {_height(h)}: |steady error| [nm]", "< 10",

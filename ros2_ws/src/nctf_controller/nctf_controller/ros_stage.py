@@ -113,8 +113,9 @@ class RosStage:
         return res
 
     # -- Stage interface ------------------------------------------------------------
-    def move_to_rest(self, x_m: float) -> None:
-        res = self._call(self._reset, ResetStage.Request(position_m=float(x_m), hold=True))
+    def move_to_rest(self, x_m: float, cold: bool = False) -> None:
+        res = self._call(self._reset, ResetStage.Request(position_m=float(x_m), hold=True,
+                                                         reset_friction_state=bool(cold)))
         self._pos = res.laser_position_m
         self._next_index = int(res.sample_index)
         self._held = bool(res.held)

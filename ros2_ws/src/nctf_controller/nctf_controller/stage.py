@@ -60,8 +60,12 @@ class Stage(Protocol):
 
     sample_period_s: float
 
-    def move_to_rest(self, x_m: float) -> None:
-        """Bring the table to rest at x_m [m] (the emulator resets; hardware homes)."""
+    def move_to_rest(self, x_m: float, cold: bool = False) -> None:
+        """Bring the table to rest at x_m [m] (the emulator resets; hardware homes).
+
+        cold: also return the friction to its cold (Table 1) state: on hardware, let the
+        stage cool to room temperature; the emulator has no cooling, so it resets its
+        warm-up state. Otherwise the stage stays as warm as its runs have made it."""
 
     def position_m(self) -> float:
         """Last measured table position [m]."""
@@ -90,8 +94,8 @@ class InProcessStage:
         self.sample_period_s = plant.params.sample_period_s
         self.core = ControllerCore(self.sample_period_s)
 
-    def move_to_rest(self, x_m: float) -> None:
-        self.plant.reset(x_m, keep_warmth=True)
+    def move_to_rest(self, x_m: float, cold: bool = False) -> None:
+        self.plant.reset(x_m, keep_warmth=not cold)
 
     def position_m(self) -> float:
         return self.plant.sample().laser_m

@@ -16,8 +16,8 @@ int64 encoder_count           # motor encoder count since reset (counts); the co
                               # revolution are a simulator parameter
 float64 current_a             # motor current actually applied over the sample that ends
                               # at this stamp (A), after the amplifier limits
-bool amplifier_saturated      # true when the amplifier limited the command in that sample
-                              # (6 A current or 45 V voltage limit)
+bool amplifier_saturated      # true when the amplifier was at a limit in that sample: the
+                              # current at 6 A, or the command cut by the 6 A or 45 V limit
 bool travel_limit_active      # true when the table is at a travel limit (55 mm range)
 string fault                  # latched stage fault: "" (none), "end_stop_low",
                               # "end_stop_high", "numerical"; cleared only by a reset

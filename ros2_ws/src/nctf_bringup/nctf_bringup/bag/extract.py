@@ -302,7 +302,7 @@ def run_metrics(exp: Experiment, trace: RunTrace) -> dict[str, Any]:
     x = trace.position_m
     if exp.experiment == "step":
         m = mt.step_metrics(trace.t_s, x, x[0], x[0] + float(p["height_m"]),
-                            band_m=float(p.get("band_m", 10e-9)))
+                            band_m=float(p.get("band_m", 10e-9)), saturated=trace.saturated)
         return comparable(m)
     if exp.experiment == "staircase":
         n_settle = ex.samples(float(p["settle_s"]), T)
