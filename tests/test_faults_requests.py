@@ -103,6 +103,8 @@ def assert_idle_and_safe(g, client) -> None:
 @pytest.mark.parametrize(("srv", "name", "kwargs", "reason"), [
     (RunStep, "tuner/run_step", {"relative": True, "step_m": 0.2}, "target"),
     (RunStep, "tuner/run_step", {"relative": True, "step_m": -0.2}, "target"),
+    # neither relative nor target_m: the unset target reads 0 m, the travel's end
+    (RunStep, "tuner/run_step", {"step_m": 1e-5}, "target_m 0 m is the travel's lower end"),
     (FindUltimateGain, "tuner/find_ultimate_gain", {"kp_min_a_s_per_mm": 0.5}, "upper bound"),
     (RunOpenLoop, "tuner/run_open_loop", {"current_a": -6.5}, "current_a"),
     (RunOpenLoop, "tuner/run_open_loop", {"current_a": math.nan}, "current_a"),

@@ -97,6 +97,9 @@ def test_warm_up_condition_lowers_coulomb_and_viscous_friction():
     assert warm.friction.coulomb_nm < cold.friction.coulomb_nm
     with pytest.raises(ValueError, match="unknown friction condition"):
         friction_condition(cold, "lukewarm")
+    assert friction_condition(cold, "tfmax_0.138").friction.coulomb_nm == 0.138
+    with pytest.raises(ValueError, match="with a decimal point"):
+        friction_condition(cold, "tfmax_0_138")  # float() alone would read 138 N m
 
 
 def test_warm_up_run_warms_the_stage_by_friction_energy():

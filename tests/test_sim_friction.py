@@ -9,7 +9,8 @@ import pytest
 from ballscrew_sim.params import WARM_UP_COULOMB_FACTOR, WARM_UP_VISCOUS_FACTOR, StageParams
 from ballscrew_sim.sim_node import SimNode
 from graph_helpers import in_process_node
-from nctf_msgs.srv import SetFrictionCondition
+from nctf_msgs.srv import ResetStage, SetFrictionCondition
+from rclpy.parameter import Parameter
 
 COLD = StageParams()
 HEAT_J = 3000.0
@@ -53,3 +54,41 @@ def test_a_chosen_friction_is_held_however_long_the_stage_runs(sim, request_fiel
     tc0, csd0, tc, csd = _friction_after_heat(sim, **request_fields)
     assert (tc0, csd0) == pytest.approx(expected, rel=1e-12)
     assert (tc, csd) == (tc0, csd0)
+
+
+def _reset(node: SimNode, cold: bool = False) -> None:
+    res = node._on_reset(ResetStage.Request(position_m=10e-3, reset_friction_state=cold),
+                         ResetStage.Response())
+    assert res.success, res.message
+
+
+def test_the_friction_condition_parameter_takes_effect_at_the_next_reset(sim):
+    """It was validated and reported as set, and then never used."""
+    (res,) = sim.set_parameters([Parameter("friction_condition", value="warm")])
+    assert res.successful, res.reason
+    assert sim.plant.params.friction.coulomb_nm == COLD.friction.coulomb_nm  # not yet
+    _reset(sim)
+    assert sim.plant.params.friction.coulomb_nm == pytest.approx(
+        WARM_UP_COULOMB_FACTOR * COLD.friction.coulomb_nm, rel=1e-12)
+    assert sim.plant.warm_up_energy_j == 0.0  # and it holds
+
+
+def test_a_parameter_change_keeps_explicit_friction_values_and_the_warmth(sim):
+    """A new plant for a changed parameter was built from the condition's name alone:
+    explicit values were lost, and the stage came back cold whatever the reset asked."""
+    _friction_after_heat(sim, condition="cold", override_values=True, tfmax_n_m=0.03,
+                         csd_n_m_s_per_rad=5e-4)
+    (res,) = sim.set_parameters([Parameter("seed", value=7)])
+    assert res.successful, res.reason
+    _reset(sim)
+    assert (sim.plant.params.friction.coulomb_nm, sim.plant.params.viscous_nms_per_rad) == (
+        0.03, 5e-4)
+    assert sim.plant.seed == 7
+    # the cold stage, heated, then a parameter change: as warm as before unless asked
+    _friction_after_heat(sim, condition="cold")
+    warmth = sim.plant.warmth
+    for value, cold, expected in ((8, False, warmth), (9, True, 0.0)):
+        (res,) = sim.set_parameters([Parameter("seed", value=value)])
+        assert res.successful, res.reason
+        _reset(sim, cold=cold)
+        assert sim.plant.seed == value and sim.plant.warmth == expected

@@ -209,6 +209,9 @@ def friction_condition(base: StageParams, name: str) -> StageParams:
             viscous_nms_per_rad=cold.viscous_nms_per_rad * WARM_UP_VISCOUS_FACTOR,
         )
     if name.startswith("tfmax_"):
+        if "_" in name.removeprefix("tfmax_"):  # float() reads "0_138" as 138
+            raise ValueError(f"friction condition {name!r}: write Tfmax with a decimal "
+                             "point, e.g. 'tfmax_0.138'")
         try:
             tc = float(name.removeprefix("tfmax_"))
         except ValueError:

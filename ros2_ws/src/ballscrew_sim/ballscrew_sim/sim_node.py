@@ -36,6 +36,7 @@ from builtin_interfaces.msg import Time
 from nctf_common import cdr
 from nctf_common.node_main import run_node
 from nctf_common.qos import STREAM_DEPTH, TIME_MODES, control_loop_qos, stream_qos
+from nctf_common.timing import SAMPLE_PERIOD_S
 from nctf_msgs.msg import CurrentCommand, StageState, StageTruth, TimingStats
 from nctf_msgs.srv import ResetStage, RunUntil, SetFrictionCondition
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -65,7 +66,7 @@ NODE_PARAMS: dict[str, tuple[object, str]] = {
     "stream_depth": (STREAM_DEPTH, "history of stage/state and stage/truth (samples): how "
                      "far a reliable reader may lag without loss; start-up only"),
 }
-READ_ONLY = ("time_mode", "stream_depth")
+READ_ONLY = ("time_mode", "stream_depth", "sample_period_s")
 
 RESUMED_LOG_TICKS = 5000
 """Realtime: a command stream back after this many ticks (1 s) without is logged."""
@@ -102,7 +103,13 @@ class SimNode(Node):
                 description=desc, read_only=name in READ_ONLY))
         for name, value in flat_params(StageParams()).items():
             self.declare_parameter(name, value, ParameterDescriptor(
-                description="stage parameter, SI (see ballscrew_sim/params.py); next reset"))
+                description="stage parameter, SI (see ballscrew_sim/params.py); next reset",
+                read_only=name in READ_ONLY))
+        if self.get_parameter("sample_period_s").value != SAMPLE_PERIOD_S:
+            raise ValueError(
+                f"sample_period_s {self.get_parameter('sample_period_s').value!r} s: the "
+                f"controller and the tuner run at {SAMPLE_PERIOD_S} s (5 kHz); the graph's "
+                "period is fixed (the in-process core takes any)")
         self.cfg = {name: self.get_parameter(name).value for name in NODE_PARAMS}
         self._params_dirty = False
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -133,7 +140,8 @@ class SimNode(Node):
         self._failed = ""  # why the plant failed (the drive is off), until reset
         self._last_reading: tuple[float, int] = (0.0, 0)  # laser (m), encoder (counts)
         self._condition = self.cfg["friction_condition"]
-        self.plant = self._build_plant(self._condition)
+        self._friction_values: tuple[float, float] | None = None  # set_friction's override
+        self.plant = self._build_plant()
         self.plant.reset(self.cfg["initial_position_m"])
         self._counters = dict(late=0, missing=0, watchdog=0, bad=0)
         self._lat_sum, self._lat_max, self._lat_n = 0.0, 0.0, 0
@@ -185,7 +193,10 @@ class SimNode(Node):
             return SetParametersResult(successful=False, reason=str(exc) or repr(exc))
         self.cfg.update({k: v for k, v in changes.items() if k in NODE_PARAMS})
         self._refresh_counts()
-        if stage or "seed" in changes or "warm_up_energy_j" in changes:
+        if "friction_condition" in changes:
+            self._condition = str(changes["friction_condition"])
+            self._friction_values = None
+        if stage or {"seed", "warm_up_energy_j", "friction_condition"} & changes.keys():
             self._params_dirty = True  # a new plant at the next reset
         return SetParametersResult(successful=True)
 
@@ -195,15 +206,24 @@ class SimNode(Node):
         (self._watchdog, self._clock_every, self._stats_every,
          self._truth_every) = (int(self.cfg[name]) for name in _INT_PARAMS)
 
-    def _build_plant(self, condition: str) -> BallscrewPlant:
-        base = from_flat(self._stage_values())
-        return self._plant_for(friction_condition(base, condition), condition_warms_up(condition))
+    def _friction_params(self, condition: str, values: tuple[float, float] | None
+                         ) -> StageParams:
+        """The stage parameters in force with a friction condition and, if given, explicit
+        (Tfmax N m, Csd N m s/rad) values over it; validated."""
+        params = friction_condition(from_flat(self._stage_values()), condition)
+        if values is not None:
+            params = from_flat({**flat_params(params), "friction.coulomb_nm": values[0],
+                                "viscous_nms_per_rad": values[1]})
+        return params
 
-    def _plant_for(self, params: StageParams, warms_up: bool) -> BallscrewPlant:
-        """A plant with this node's seed; it warms up (warm_up_energy_j) only if asked."""
+    def _build_plant(self) -> BallscrewPlant:
+        """A plant of the parameters in force, this node's seed and friction condition; it
+        warms up (warm_up_energy_j) only in the cold condition without explicit values."""
+        warms = condition_warms_up(self._condition) and self._friction_values is None
         return BallscrewPlant(
-            params, seed=int(self.cfg["seed"]),
-            warm_up_energy_j=float(self.cfg["warm_up_energy_j"]) if warms_up else 0.0,
+            self._friction_params(self._condition, self._friction_values),
+            seed=int(self.cfg["seed"]),
+            warm_up_energy_j=float(self.cfg["warm_up_energy_j"]) if warms else 0.0,
         )
 
     # -- publishing -----------------------------------------------------------------
@@ -367,8 +387,10 @@ class SimNode(Node):
             x0 = req.position_m
             try:
                 if self._params_dirty:
-                    new = self._build_plant(self._condition)
-                    new.reset(x0)
+                    new = self._build_plant()
+                    if not req.reset_friction_state:  # the stage stays as warm as it was
+                        new.friction_energy_j = self.plant.friction_energy_j
+                    new.reset(x0, keep_warmth=True)
                     new.sample()
                     self.plant, self._params_dirty = new, False
                 else:
@@ -436,23 +458,19 @@ class SimNode(Node):
 
     def _on_friction(self, req: SetFrictionCondition.Request, res):
         name = req.condition
+        values = (req.tfmax_n_m, req.csd_n_m_s_per_rad) if req.override_values else None
         try:
-            params = friction_condition(from_flat(self._stage_values()), name)
-            if req.override_values:
-                params = from_flat({**flat_params(params),
-                                    "friction.coulomb_nm": req.tfmax_n_m,
-                                    "viscous_nms_per_rad": req.csd_n_m_s_per_rad})
+            params = self._friction_params(name, values)
             _trial(params)
         except (ValueError, ArithmeticError) as exc:
             res.success, res.message = False, str(exc) or repr(exc)
             return res
         with self._lock:
             x = self.plant.sample().x_m
-            self.plant = self._plant_for(
-                params, condition_warms_up(name) and not req.override_values)
+            self._condition, self._friction_values = name, values
+            self.plant = self._build_plant()
             self._params_dirty = False  # the new plant has the current parameters
             self.plant.reset(min(max(x, params.travel_min_m), params.travel_max_m))
-            self._condition = name
             self._after_reset()
             if self.lockstep and not self._held:
                 self._publish_sample()

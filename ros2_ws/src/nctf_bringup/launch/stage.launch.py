@@ -7,8 +7,8 @@
 Each node loads its parameter YAML from this package's config/ (stage_table1.yaml,
 controller.yaml, tuner.yaml: the nodes' defaults, written out), then params_file if
 given (a ROS parameter file with sections per node name, or `/**` for all), then the
-time_mode and seed arguments (time_mode goes to the controller too: its stage/state
-QoS follows it). Without a ROS 2 distro,
+time_mode argument (it goes to the controller too: its stage/state QoS follows it) and
+the seed argument if given (otherwise the seed of the files stands, as with graph.py). Without a ROS 2 distro,
 ./scripts/graph.py up starts the same graph from the same executables.
 """
 
@@ -22,7 +22,7 @@ from launch_ros.actions import Node
 
 ARGS = {
     "time_mode": ("lockstep", "lockstep (deterministic) or realtime (5 kHz wall clock)"),
-    "seed": ("0", "the simulator's laser noise seed"),
+    "seed": ("", "the simulator's laser noise seed; '': the parameter files' (0)"),
     "record": ("false", "also start the recorder node (recorder/start, recorder/stop)"),
     "params_file": ("", "extra ROS parameter YAML for every node, applied last"),
     "stage_params": ("", "stage parameter YAML; '': config/stage_table1.yaml"),
@@ -48,7 +48,8 @@ def _nodes(context):
     nodes = [
         Node(package="ballscrew_sim", executable="sim_node", name="ballscrew_sim",
              parameters=[*files("stage_params", "stage_table1.yaml"),
-                         {"time_mode": arg("time_mode"), "seed": int(arg("seed"))}],
+                         {"time_mode": arg("time_mode"),
+                          **({"seed": int(arg("seed"))} if arg("seed") else {})}],
              output="screen", ros_arguments=ros_args),
         Node(package="nctf_controller", executable="controller_node", name="nctf_controller",
              parameters=[*files("controller_params", "controller.yaml"),

@@ -52,8 +52,18 @@ def _staircase(r: dict[str, Any]) -> StaircaseResult:
                               for k, v in r["metrics"].items()})
 
 
+def rows_of_last_tuning(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The runs of the bag's last run_full_tuning (all rows if it has none): experiments
+    recorded around it, or an earlier tuning, must not enter its table (KPu is the
+    smallest oscillating gain, the Fig. 9 limits pool trials by omega_n T)."""
+    tunings = [r["run_id"] for r in rows
+               if r["experiment"] == "run_full_tuning" and "start_index" not in r["parameters"]]
+    return rows if not tunings else [r for r in rows if r["parent"] == tunings[-1]]
+
+
 def summary_from_rows(rows: list[dict[str, Any]]) -> PaperSummary:
-    """PaperSummary from experiment_table rows of one full-tuning bag."""
+    """PaperSummary from experiment_table rows of a full-tuning bag (its last tuning)."""
+    rows = rows_of_last_tuning(rows)
     ol = _runs(rows, "open_loop")
     if not ol:
         raise ReportError("no open_loop run in the bag")

@@ -25,6 +25,7 @@ import rclpy
 from nctf_common import cdr
 from nctf_common.node_main import run_node
 from nctf_common.qos import STREAM_DEPTH, TIME_MODES, control_loop_qos, stream_qos
+from nctf_common.timing import SAMPLE_PERIOD_S
 from nctf_msgs.msg import ControllerState, CurrentCommand, PositionReference, StageState
 from nctf_msgs.srv import GetRun, LoadNct, SetControllerMode, StartRun
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
@@ -38,7 +39,6 @@ from .runs import Run, RunSpec
 from .stage import ControlSetup
 
 NODE_NAME = "nctf_controller"
-SAMPLE_PERIOD_S = 2e-4
 NO_STAGE_WARN_S = 10.0
 """Wall time after start-up at which a controller that has heard no stage sample says so;
 then the period of its checks until one comes."""
@@ -294,12 +294,16 @@ class ControllerNode(Node):
             res.success, res.message = False, f"run refused: {exc}"
             return res
         with self._lock:
-            if req.run_id in self.traces or any(
-                    r is not None and r.run_id == req.run_id
-                    for r in (self.armed[0] if self.armed else None,
-                              self.run.spec if self.run else None)):
+            if any(r is not None and r.run_id == req.run_id
+                   for r in (self.armed[0] if self.armed else None,
+                             self.run.spec if self.run else None)):
                 res.success, res.message = True, f"run {req.run_id} already armed"
                 return res  # a caller retrying after a lost response
+            if req.run_id in self.traces:
+                res.success, res.message = False, (
+                    f"run refused: run {req.run_id} already ran (controller/get_run has its "
+                    "trace); give a new run_id")
+                return res
             if self.run is not None or self.armed is not None:
                 res.success, res.message = False, "run refused: another run is armed or going"
                 return res
@@ -433,6 +437,12 @@ class ControllerNode(Node):
             self.reference_m = msg.position_m
 
     def _on_set_parameters(self, params) -> SetParametersResult:
+        if getattr(self, "run", None) is not None or getattr(self, "armed", None) is not None:
+            # the run keeps the set-up it was armed with and restores the one before it,
+            # so a change now would be reported as taken and then lost
+            return SetParametersResult(successful=False, reason=(
+                "a run is armed or going; set parameters after it ends "
+                "(controller/get_run says when)"))
         new = dict(self.cfg)
         for p in params:
             if p.name not in PARAMS:
@@ -455,7 +465,7 @@ class ControllerNode(Node):
             self.cfg = old
             self._state_every = int(old["state_every"])
             return SetParametersResult(successful=False, reason=str(exc))
-        if hasattr(self, "setup") and self.run is None:
+        if hasattr(self, "setup"):
             # Live change: the present mode restarts with the new gains (integral zeroed).
             self.core = ControllerCore(SAMPLE_PERIOD_S, float(new["u_max_a"]))
             self._apply(self._setup_for(self.setup.mode))

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 import yaml
+from nctf_common.timing import SAMPLE_PERIOD_S
 from nctf_msgs.msg import ExperimentMarker
 from nctf_msgs.srv import GetRun, ResetStage, RunUntil, SetFrictionCondition, StartRun
 from rclpy.node import Node
@@ -28,7 +29,6 @@ from .runs import change_points
 from .services import is_idempotent
 from .stage import ControlSetup, RunRecord
 
-SAMPLE_PERIOD_S = 2e-4
 MARKER_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """Markers are few and matter: a recorder that joins late still gets them."""
@@ -82,6 +82,7 @@ class RosStage:
         self._last_index = 0
         self._ids = itertools.count()
         self.group = ""  # the experiment the runs belong to (begin_group)
+        self._group_id = ""  # its marker's run_id
         # samples of the group's runs so far, and how many the controller missed (realtime)
         self.samples_run = self.missed_samples = 0
 
@@ -214,13 +215,16 @@ class RosStage:
         belonging to `kind`."""
         self.group = kind
         self.samples_run = self.missed_samples = 0
+        # unique in the bag: a second experiment of the same kind under one id was read
+        # as a re-sent start marker and its runs given to the first
+        self._group_id = f"{kind}-group-{max(self._next_index, self._last_index)}"
         self.mark_group(kind, "start", {}, True)
 
     def mark_group(self, kind: str, phase: str, result: dict, success: bool) -> None:
         """Marker around a whole experiment (a group of runs), at the latest sim time."""
         k = max(self._next_index, self._last_index)
-        self._marker(kind, f"{kind}-group", phase, {"group": kind}, result if phase == "stop"
-                     else None, success, k)
+        self._marker(kind, self._group_id, phase, {"group": kind},
+                     result if phase == "stop" else None, success, k)
 
     def _marker(self, kind: str, run_id: str, phase: str, params: dict,
                 result: dict | None, success: bool, k: int) -> None:

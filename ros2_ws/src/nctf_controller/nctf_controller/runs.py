@@ -23,6 +23,12 @@ def change_points(reference_m: np.ndarray) -> tuple[list[int], list[float]]:
     return idx.tolist(), ref[idx].tolist()
 
 
+MAX_RUN_SAMPLES = 3_000_000
+"""Longest run a controller arms: 600 s at 5 kHz, the tuner's longest experiment (a
+warm-up of up to 600 s); its trace takes about 130 MB. A longer one is refused at arming
+rather than failing to allocate in the sample path."""
+
+
 @dataclass
 class RunSpec:
     run_id: str
@@ -33,8 +39,9 @@ class RunSpec:
 
     def validate(self) -> RunSpec:
         """Raise ValueError with a reason for anything a controller must not run."""
-        if self.n_samples < 1:
-            raise ValueError("n_samples must be at least 1")
+        if not 1 <= self.n_samples <= MAX_RUN_SAMPLES:
+            raise ValueError(f"n_samples {self.n_samples} must be in [1, {MAX_RUN_SAMPLES}] "
+                             "(600 s at 5 kHz)")
         if len(self.reference_index) != len(self.reference_m) or not self.reference_index:
             raise ValueError("reference_index and reference_m must be equal, non-empty lists")
         if self.reference_index[0] != 0:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 from nctf_common.node_main import run_node
+from nctf_common.timing import SAMPLE_PERIOD_S
 from nctf_msgs.msg import Progress
 from nctf_msgs.srv import (
     CheckStabilityLimit,
@@ -53,7 +54,7 @@ from .ros_stage import RosStage, StageError, to_yaml
 from .stage import ControlSetup
 
 NODE_NAME = "nctf_tuner"
-T = 2e-4
+T = SAMPLE_PERIOD_S
 PARAMS = {
     "results_dir": ("nctf_results", "where every experiment's result is saved as YAML"),
     "record": (False, "start/stop the recorder around each experiment"),
@@ -352,6 +353,11 @@ class TunerNode(Node):
             target = self._in_travel("target (start + step_m)",
                                      start + _finite("step_m", req.step_m))
         else:
+            if req.target_m == 0.0:
+                # what a request that set neither field reads ("{step_m: 1e-5}" without
+                # relative), and the end stop itself
+                raise ValueError("target_m 0 m is the travel's lower end: give target_m, or "
+                                 "relative: true with step_m")
             target = self._in_travel("target_m", req.target_m)
         if target == start:
             raise ValueError("the step height is zero")
@@ -367,7 +373,9 @@ class TunerNode(Node):
         res.saturated_fraction = float(np.mean(r.record.saturated))
         res.time_s, res.reference_m = r.record.t_s.tolist(), r.record.reference_m.tolist()
         res.position_m, res.current_a = r.record.laser_m.tolist(), r.record.current_a.tolist()
-        res.message = (f"overshoot {m.overshoot * 100:.4f}%, steady error "
+        res.message = (f"step {(target - start) * 1e3:.6g} mm, antiwindup "
+                       f"{'on' if req.antiwindup else 'off'}: overshoot "
+                       f"{m.overshoot * 100:.4f}%, steady error "
                        f"{m.steady_state_error_m * 1e9:.2f} nm")
         return {"height_m": target - start, "start_m": start, **asdict(m)}
 
@@ -393,8 +401,10 @@ class TunerNode(Node):
         f = _finite("frequency_hz", _or_default(req.frequency_hz, 0.6), 1e-3, 50.0)
         dur = _finite("duration_s", _or_default(req.duration_s, 40.0), 0.01, 600.0)
         rate = _finite("curve_rate_hz", req.curve_rate_hz, 0.0, 5000.0)
-        rec = ex.warm_up_run(self.stage, setup, amp, f, dur,
-                             progress=self._progress_fn("run_warm_up"))
+        travel = (float(self.get_parameter("travel_min_m").value),
+                  float(self.get_parameter("travel_max_m").value))
+        rec = ex.warm_up_run(self.stage, setup, amp, f, dur, centre_m=0.5 * sum(travel),
+                             progress=self._progress_fn("run_warm_up"), travel_m=travel)
         res.max_abs_error_m = float(np.max(np.abs(rec.error_m)))
         res.rms_current_a = float(np.sqrt(np.mean(rec.current_a ** 2)))
         if rate > 0:
@@ -408,7 +418,8 @@ class TunerNode(Node):
             raise ValueError("warm_up_first is not supported: the warm-up needs a tuned "
                              "controller; call run_warm_up after the tuning")
         cfg = ProcedureConfig()
-        changes = {"stability_check": bool(req.check_stability_limit),
+        start = self._in_travel("start_position_m", self._start_m())
+        changes = {"start_m": start, "stability_check": bool(req.check_stability_limit),
                    "steps": bool(req.run_steps), "resolution": bool(req.run_resolution_test)}
         if req.open_loop_current_a:
             changes["open_loop_current_a"] = _finite("open_loop_current_a",
@@ -435,6 +446,8 @@ class TunerNode(Node):
         if len(req.step_heights_m):
             changes["step_heights_m"] = tuple(
                 _finite("step height", h, 1e-9, 40e-3) for h in req.step_heights_m)
+        for h in (*changes.get("step_heights_m", cfg.step_heights_m), cfg.antiwindup_step_m):
+            self._in_travel("a step's target (start_position_m + height)", start + h)
         cfg = replace(cfg, **changes)
         result = run_procedure(self.stage, cfg, self._progress_fn("run_full_tuning"))
         ol, comps = result.open_loop, result.compensators

@@ -1,0 +1,27 @@
+"""The simulator's sample_period_s is the graph's 5 kHz and fixed: another one was taken,
+after which /clock went backwards at the next reset (stamps k * T) while the controller,
+the tuner and the marker stamps went on at 0.2 ms without a word."""
+
+from __future__ import annotations
+
+import pytest
+from ballscrew_sim.sim_node import SimNode
+from graph_helpers import in_process_node
+from nctf_common.timing import SAMPLE_PERIOD_S
+from rclpy.parameter import Parameter
+
+
+def test_another_sample_period_is_refused_at_start_up_naming_the_graphs():
+    args = ["--ros-args", "-p", "sample_period_s:=0.0001"]
+    with (pytest.raises(ValueError, match=r"sample_period_s 0.0001 s: the controller and "
+                                          r"the tuner run at 0.0002 s"),
+          in_process_node(SimNode, args)):
+        pass
+
+
+def test_the_sample_period_cannot_change_on_a_running_simulator():
+    with in_process_node(SimNode) as node:
+        (res,) = node.set_parameters([Parameter("sample_period_s", value=1e-4)])
+        assert not res.successful and "read-only" in res.reason, res
+        assert node.get_parameter("sample_period_s").value == SAMPLE_PERIOD_S
+        assert node.plant.params.sample_period_s == SAMPLE_PERIOD_S
