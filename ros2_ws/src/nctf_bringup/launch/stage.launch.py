@@ -8,8 +8,9 @@ Each node loads its parameter YAML from this package's config/ (stage_table1.yam
 controller.yaml, tuner.yaml: the nodes' defaults, written out), then params_file if
 given (a ROS parameter file with sections per node name, or `/**` for all), then the
 time_mode argument (it goes to the controller too: its stage/state QoS follows it) and
-the seed argument if given (otherwise the seed of the files stands, as with graph.py). Without a ROS 2 distro,
-./scripts/graph.py up starts the same graph from the same executables.
+the seed argument if given (otherwise the seed of the files stands, as with graph.py).
+Without a ROS 2 distro, ./scripts/graph.py up starts the same graph from the same
+executables.
 """
 
 from pathlib import Path
