@@ -14,7 +14,7 @@
     ./scripts/nctf_cli.py step --height-um 10 | --target-mm 6 [--compensator C]
     ./scripts/nctf_cli.py staircase [--step-nm 5 --n-steps 6 --dwell-s 0.2]
     ./scripts/nctf_cli.py warm-up [--amplitude-mm 20 --frequency-hz 0.6 --duration-s 40]
-    ./scripts/nctf_cli.py tune [--warm-up --stability --steps --resolution]
+    ./scripts/nctf_cli.py tune [--stability --steps --resolution]
     ./scripts/nctf_cli.py record start [--bag DIR] [--topics /stage/state ...] | record stop
 
 Each command calls one service of the graph with a deadline (--timeout), prints
@@ -372,7 +372,7 @@ def cmd_tune(c: Client, args) -> int:
     from nctf_msgs.srv import RunFullTuning
 
     req = RunFullTuning.Request(
-        warm_up_first=args.warm_up, check_stability_limit=args.stability,
+        check_stability_limit=args.stability,
         run_steps=args.steps, run_resolution_test=args.resolution,
         open_loop_current_a=args.open_loop_current_a,
         open_loop_duration_s=args.open_loop_duration_s,
@@ -483,7 +483,6 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--duration-s", type=float, default=0.0, help="0: default (40 s)")
     s.add_argument("--curve-rate-hz", type=float, default=0.0, help="0: no curves")
     s = sub.add_parser("tune", help="tuner/run_full_tuning: the whole procedure")
-    s.add_argument("--warm-up", action="store_true")
     s.add_argument("--stability", action="store_true", help="run the stability-limit check")
     s.add_argument("--steps", action="store_true", help="run the step tests")
     s.add_argument("--resolution", action="store_true", help="run the resolution test")

@@ -67,3 +67,29 @@ def test_parameters_are_refused_while_a_run_is_armed_or_going_and_taken_after_it
         (res,) = node.set_parameters([Parameter("pid.p", value=old + 1.0)])
         assert res.successful, res.reason
         assert node.get_parameter("pid.p").value == old + 1.0
+
+
+def test_an_nct_loads_from_a_tuner_result_file_and_a_bad_file_is_refused_by_name(tmp_path):
+    """LoadNct.file was documented and always refused ("not supported")."""
+    import yaml
+    from nctf_controller.nct import Nct
+    from nctf_msgs.srv import LoadNct
+
+    nct = Nct.linear(505.0, 1e-3)
+    good = tmp_path / "open_loop.yaml"  # as the tuner saves run_open_loop's result
+    good.write_text(yaml.safe_dump({"alpha_per_s": 505.0, "nct": nct.to_dict()}))
+    bare = tmp_path / "nct.yaml"
+    bare.write_text(yaml.safe_dump(nct.to_dict()))
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("nct: {e_knots: [0.0, 1.0e-3], rate_knots: [0.0]}\n")
+    with in_process_node(ControllerNode) as node:
+        for path in (good, bare):
+            res = node._on_load_nct(LoadNct.Request(file=str(path)), LoadNct.Response())
+            assert res.success and res.n_points == 1, res.message
+            assert node.nct.to_dict() == nct.to_dict()
+        for path, why in ((broken, "lacks ['alpha']"), (tmp_path / "absent.yaml", "cannot read")):
+            res = node._on_load_nct(LoadNct.Request(file=str(path)), LoadNct.Response())
+            assert not res.success and why in res.message and str(path) in res.message, \
+                res.message
+        res = node._on_load_nct(LoadNct.Request(), LoadNct.Response())
+        assert not res.success and "give the NCT points or a file" in res.message

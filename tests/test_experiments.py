@@ -70,3 +70,45 @@ def test_a_warm_up_that_would_leave_the_travel_is_refused_before_it_runs():
     assert stage.runs == 0
     ex.warm_up_run(stage, setup, amplitude_m=20e-3, centre_m=27.5e-3, duration_s=0.01)
     assert stage.runs == 1
+
+
+class ThresholdStage(OscillatingStage):
+    """Rings (as OscillatingStage) only when the setup's `key` option is at or above
+    `limit`; otherwise the error is zero: a stability boundary known exactly."""
+
+    def __init__(self, key: str, limit: float) -> None:
+        super().__init__()
+        self.key, self.limit = key, limit
+        self.tried: list[float] = []
+
+    def run(self, setup: ControlSetup, reference_m: np.ndarray) -> RunRecord:
+        value = float(setup.options[self.key])
+        self.tried.append(value)
+        rec = super().run(setup, reference_m)
+        if value < self.limit:
+            rec.laser_m = reference_m.copy()
+        return rec
+
+
+def test_the_ultimate_gain_bisection_stops_after_max_bisections():
+    full = ThresholdStage("kp", 2400.0)
+    ug = ex.ultimate_gain_search(full, NCT, 500.0, 5000.0, rel_tol=1e-6)
+    assert ug.kp_stable < 2400.0 <= ug.kpu and ug.kpu / ug.kp_stable - 1 <= 1e-6
+    capped = ThresholdStage("kp", 2400.0)
+    ug2 = ex.ultimate_gain_search(capped, NCT, 500.0, 5000.0, rel_tol=1e-6, max_bisections=3)
+    # 500 -> 750 -> 1125 -> 1687.5 -> 2531.25 brackets in 5 trials, then 3 bisections
+    assert len(capped.tried) == 5 + 3
+    assert capped.tried[:5] == full.tried[:5]
+    assert ug2.kp_stable < 2400.0 <= ug2.kpu
+
+
+def test_the_stability_search_stops_at_its_absolute_zeta_tolerance():
+    from nctf_controller.design import pi_gains
+
+    omega_n = 0.2 / T
+    kp_limit = pi_gains(0.7, omega_n, NCT.alpha, 32.3)[0]  # KP grows with zeta
+    stage = ThresholdStage("kp", kp_limit)
+    p = ex.stability_limit_search(stage, NCT, 32.3, 0.2, 0.5, 5.0, rel_tol=1e-9,
+                                  abs_tol=0.01)
+    assert p.zeta_stable < 0.7 <= p.zeta_limit <= p.zeta_stable + 0.01
+    assert p.zeta_limit - p.zeta_stable > 0.01 / 2  # stopped once inside it, not later

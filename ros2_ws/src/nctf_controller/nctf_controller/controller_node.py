@@ -19,9 +19,11 @@ import math
 import os
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import rclpy
+import yaml
 from nctf_common import cdr
 from nctf_common.node_main import run_node
 from nctf_common.qos import STREAM_DEPTH, TIME_MODES, control_loop_qos, stream_qos
@@ -69,6 +71,23 @@ PARAMS: dict[str, tuple[object, str, FloatingPointRange | None]] = {
                      "only", None),
 }
 READ_ONLY = ("time_mode", "stream_depth")
+
+
+def nct_from_file(path: str) -> Nct:
+    """An NCT saved as YAML: {e_knots, rate_knots, alpha} at the top or under "nct" (what
+    the tuner's run_open_loop result file holds); ValueError naming what is wrong."""
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ValueError(f"cannot read an NCT from {path!r}: {exc}") from exc
+    if isinstance(data, dict) and isinstance(data.get("nct"), dict):
+        data = data["nct"]
+    if not isinstance(data, dict):
+        raise ValueError(f"{path!r} holds no NCT mapping (e_knots, rate_knots, alpha)")
+    try:
+        return Nct.from_dict(data)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path!r}: {exc}") from exc
 
 
 class ControllerNode(Node):
@@ -413,11 +432,14 @@ class ControllerNode(Node):
 
     def _on_load_nct(self, req: LoadNct.Request, res: LoadNct.Response):
         try:
-            if len(req.error_m) == 0:
-                raise ValueError("give the NCT points (loading from file is not supported)")
-            e = np.r_[0.0, np.asarray(req.error_m, float)]
-            r = np.r_[0.0, np.asarray(req.error_rate_m_s, float)]
-            nct = Nct(e, r, float(req.alpha_per_s))
+            if len(req.error_m):
+                e = np.r_[0.0, np.asarray(req.error_m, float)]
+                r = np.r_[0.0, np.asarray(req.error_rate_m_s, float)]
+                nct = Nct(e, r, float(req.alpha_per_s))
+            elif req.file:
+                nct = nct_from_file(req.file)
+            else:
+                raise ValueError("give the NCT points or a file")
         except (ValueError, TypeError) as exc:
             res.success, res.message = False, f"NCT refused: {exc}"
             return res
@@ -425,7 +447,7 @@ class ControllerNode(Node):
             self.nct = nct
             if self.setup.mode in (P_NCTF, NCTF):
                 self._apply(self._setup_for(self.setup.mode))
-        res.success, res.n_points = True, len(req.error_m)
+        res.success, res.n_points = True, len(nct.e_knots) - 1  # the origin is implied
         res.message = f"NCT loaded: {res.n_points} points, alpha {nct.alpha:.1f} 1/s"
         return res
 

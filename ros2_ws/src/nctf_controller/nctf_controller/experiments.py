@@ -179,6 +179,7 @@ def ultimate_gain_search(
     abs_tol: float = 0.0,
     min_amplitude_m: float = 30e-9,
     progress: Progress = _quiet,
+    max_bisections: int = 0,
 ) -> UltimateGainResult:
     """Practical stability limit (Section 4): P-only NCTF, raise KP until continuous
     oscillation appears after a step of `step_m` (KPu depends on the excitation; the
@@ -186,8 +187,8 @@ def ultimate_gain_search(
 
     Brackets by raising KP by x1.5 from `kp_start` (which must be stable) up to the
     mandatory upper bound `kp_max`, then bisects (geometric mean) until the bracket is
-    within `rel_tol` (relative) or `abs_tol` [A s/m]. `min_amplitude_m` is the
-    oscillation detector's amplitude threshold.
+    within `rel_tol` (relative) or `abs_tol` [A s/m], or for `max_bisections` trials if
+    that is > 0. `min_amplitude_m` is the oscillation detector's amplitude threshold.
     """
     if not (0 < kp_start < kp_max and math.isfinite(kp_max)):
         raise ValueError("need 0 < kp_start < kp_max < inf (an upper bound is mandatory)")
@@ -214,7 +215,7 @@ def ultimate_gain_search(
     bracket = _bracket_up(unstable, kp_start, kp_max)
     if bracket is None:
         raise RuntimeError(f"no sustained oscillation up to kp_max = {kp_max} A s/m")
-    lo, hi = _bisect(unstable, *bracket, rel_tol, abs_tol)
+    lo, hi = _bisect(unstable, *bracket, rel_tol, abs_tol, max_bisections)
     progress(f"KPu = {hi / 1e3:.3f} A s/mm", 1.0)
     return UltimateGainResult(hi, lo, step_m, trials, last_bad[0] if last_bad else None)
 
@@ -241,8 +242,10 @@ def stability_limit_search(
     duration_s: float = 0.5,
     rel_tol: float = 0.03,
     min_amplitude_m: float = 30e-9,
+    abs_tol: float = 0.0,
 ) -> StabilityLimitPoint:
-    """Fix omega_n*T and raise zeta with the PI NCTF (Eq. 3 gains) until instability."""
+    """Fix omega_n*T and raise zeta with the PI NCTF (Eq. 3 gains) until instability;
+    the bisection stops within `rel_tol` (relative) or `abs_tol` (in zeta)."""
     if not (0.0 < zeta_start < zeta_max and math.isfinite(zeta_max)):
         raise ValueError(f"need 0 < zeta_start < zeta_max < inf, got {zeta_start!r}, "
                          f"{zeta_max!r}")
@@ -272,7 +275,7 @@ def stability_limit_search(
         if bracket is None:
             return StabilityLimitPoint(omega_n_T, math.inf, zeta_max)
         lo, hi = bracket
-    lo, hi = _bisect(unstable, lo, hi, rel_tol)
+    lo, hi = _bisect(unstable, lo, hi, rel_tol, abs_tol)
     return StabilityLimitPoint(omega_n_T, hi, lo)
 
 
@@ -291,9 +294,12 @@ def _bracket_up(unstable: Callable[[float], bool], start: float, top: float,
 
 
 def _bisect(unstable: Callable[[float], bool], lo: float, hi: float, rel_tol: float,
-            abs_tol: float = 0.0) -> tuple[float, float]:
-    """Geometric bisection of a stable `lo` and an unstable `hi` down to the tolerance."""
-    while hi / lo - 1.0 > rel_tol and hi - lo > abs_tol:
+            abs_tol: float = 0.0, max_steps: int = 0) -> tuple[float, float]:
+    """Geometric bisection of a stable `lo` and an unstable `hi` down to the tolerance,
+    or `max_steps` trials if that is > 0."""
+    steps = 0
+    while hi / lo - 1.0 > rel_tol and hi - lo > abs_tol and not 0 < max_steps <= steps:
+        steps += 1
         mid = math.sqrt(lo * hi)
         if unstable(mid):
             hi = mid

@@ -278,10 +278,13 @@ class TunerNode(Node):
         tol = _finite("tolerance_a_s_per_mm", req.tolerance_a_s_per_mm, 0.0, hi)
         amp = _finite("oscillation_threshold_m", _or_default(req.oscillation_threshold_m,
                                                               30e-9), 1e-9, 1e-3)
+        alpha = _finite("alpha_per_s", _or_default(req.alpha_per_s, ol.alpha), 1.0, 1e5)
+        K = _finite("k_m_per_a_s", _or_default(req.k_m_per_a_s, ol.K), 1e-6, 10.0)
         ug = ex.ultimate_gain_search(self.stage, ol.nct, lo * 1e3, hi * 1e3, step,
                                      self._start_m(), dur, abs_tol=tol * 1e3,
                                      min_amplitude_m=amp,
-                                     progress=self._progress_fn("find_ultimate_gain"))
+                                     progress=self._progress_fn("find_ultimate_gain"),
+                                     max_bisections=int(req.max_iterations))
         self.kpu = ug.kpu
         res.kpu_a_s_per_mm, res.step_m = ug.kpu / 1e3, step
         res.trial_kp_a_s_per_mm = [t.kp / 1e3 for t in ug.trials]
@@ -289,18 +292,26 @@ class TunerNode(Node):
         res.trial_amplitude_m = [t.verdict.amplitude_m for t in ug.trials]
         wn = np.geomspace(0.01 / T, 0.5 / T, 30)
         res.omega_n_rad_s = wn.tolist()
-        res.zeta_prac = [zeta_prac(w, ug.kpu, ol.alpha, ol.K) for w in wn]
+        res.zeta_prac = [zeta_prac(w, ug.kpu, alpha, K) for w in wn]  # Eq. 5
         res.message = f"KPu {ug.kpu / 1e3:.3f} A s/mm with a {step * 1e6:g} um step"
         return {"kpu_a_s_per_m": ug.kpu, "kp_stable_a_s_per_m": ug.kp_stable, "step_m": step,
                 "trials": [{"kp": t.kp, **asdict(t.verdict)} for t in ug.trials]}
 
     def design(self, req, res) -> dict:
-        ol = self._need_open_loop()
+        if req.sample_time_s and req.sample_time_s != T:
+            raise ValueError(f"sample_time_s {req.sample_time_s!r} s: the controller samples "
+                             f"at {T} s (0: that)")
+        if req.kpu_a_s_per_mm < 0.0 or not math.isfinite(req.kpu_a_s_per_mm):
+            raise ValueError(f"kpu_a_s_per_mm {req.kpu_a_s_per_mm!r} must be > 0 (0: the "
+                             "last ultimate-gain search's)")
         kpu = _or_default(req.kpu_a_s_per_mm, (self.kpu or 0.0) / 1e3) * 1e3
         if kpu <= 0.0:
             raise ValueError("no KPu: run find_ultimate_gain first or give kpu_a_s_per_mm")
-        alpha = _finite("alpha_per_s", _or_default(req.alpha_per_s, ol.alpha), 1.0, 1e5)
-        K = _finite("k_m_per_a_s", _or_default(req.k_m_per_a_s, ol.K), 1e-6, 10.0)
+        # the last open-loop run only for what is not given, and to load the NCT
+        need_ol = req.load or not (req.alpha_per_s and req.k_m_per_a_s)
+        ol = self._need_open_loop() if need_ol else None
+        alpha = _finite("alpha_per_s", _or_default(req.alpha_per_s, ol and ol.alpha), 1.0, 1e5)
+        K = _finite("k_m_per_a_s", _or_default(req.k_m_per_a_s, ol and ol.K), 1e-6, 10.0)
         wts = list(req.omega_n_t) or [0.02, 0.1, 0.3]
         names = list(req.names) or [chr(ord("A") + i) for i in range(len(wts))]
         for w in wts:
@@ -327,6 +338,7 @@ class TunerNode(Node):
         dur = _finite("trial_duration_s", _or_default(req.trial_duration_s, 0.5), 0.25, 10.0)
         amp = _finite("oscillation_threshold_m",
                       _or_default(req.oscillation_threshold_m, 30e-9), 1e-9, 1e-3)
+        ztol = _finite("zeta_tolerance", req.zeta_tolerance, 0.0, 1e3)
         pts, zps = [], []
         for i, w in enumerate(wts):
             zp = zeta_prac(w / T, self.kpu, ol.alpha, ol.K)
@@ -334,7 +346,7 @@ class TunerNode(Node):
             self._progress("check_stability_limit", f"omega_n T = {w}", i / len(wts))
             pts.append(ex.stability_limit_search(self.stage, ol.nct, ol.K, w, 0.5 * zp, zmax,
                                                  step, self._start_m(), dur,
-                                                 min_amplitude_m=amp))
+                                                 min_amplitude_m=amp, abs_tol=ztol))
             zps.append(zp)
         gaps = [(p.zeta_limit - z) / z for p, z in zip(pts, zps, strict=True)]
         res.omega_n_t, res.zeta_limit = wts, [p.zeta_limit for p in pts]
@@ -414,9 +426,6 @@ class TunerNode(Node):
         return {"max_abs_error_m": res.max_abs_error_m, "rms_current_a": res.rms_current_a}
 
     def run_full_tuning(self, req: RunFullTuning.Request, res) -> dict:
-        if req.warm_up_first:
-            raise ValueError("warm_up_first is not supported: the warm-up needs a tuned "
-                             "controller; call run_warm_up after the tuning")
         cfg = ProcedureConfig()
         start = self._in_travel("start_position_m", self._start_m())
         changes = {"start_m": start, "stability_check": bool(req.check_stability_limit),
