@@ -28,12 +28,31 @@ def proc(g, key: str):
     return next(p for p in g.procs if p.spec.key == key)
 
 
-def tuner_reported(g, experiment: str) -> str:
-    """The experiment's final message in the tuner's log (its 100% progress line), "" if
-    none yet: what the tuner answered, for a call whose reply was lost (docs/faults.md)."""
+def tuner_reports(g, experiment: str) -> list[str]:
+    """The experiment's final messages in the tuner's log (its 100% progress lines), in
+    order: what the tuner answered, for calls whose reply was lost (docs/faults.md)."""
     log = (g.run_dir / "tuner.log").read_text(errors="replace")
-    got = re.findall(rf"\[{experiment} 100%\] (.*)", log)
+    return re.findall(rf"\[{experiment} 100%\] (.*)", log)
+
+
+def tuner_reported(g, experiment: str) -> str:
+    """The experiment's last final message in the tuner's log, "" if none yet."""
+    got = tuner_reports(g, experiment)
     return got[-1] if got else ""
+
+
+def tuner_call(g, client, srv, name: str, request, timeout_s: float) -> tuple[bool, str]:
+    """(success, message) of a tuner experiment: from its reply, or, when the reply is
+    lost, from the tuner's own final message for this call (a refusal is logged as it is
+    answered). The experiment is never asked twice."""
+    experiment = name.removeprefix("tuner/")
+    before = len(tuner_reports(g, experiment))
+    res = client.call(srv, name, request, timeout_s,
+                      poll=lambda: len(tuner_reports(g, experiment)) > before)
+    if res is not None:
+        return res.success, res.message
+    message = tuner_reports(g, experiment)[before]
+    return " refused or failed: " not in message, message
 
 
 def kill(g, key: str) -> None:

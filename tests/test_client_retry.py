@@ -92,6 +92,27 @@ def test_experiment_service_is_never_sent_twice(lossy_server):
         client.close()
 
 
+def test_a_call_left_unanswered_moves_the_client_to_a_new_participant(lossy_server):
+    """An experiment is not asked twice, so its lost reply is a timeout; the client then
+    goes on from a new participant (a deaf one lost every later reply too) and the next
+    call is answered there."""
+    domain, seen = lossy_server
+    client = GraphClient(domain)
+    try:
+        old = client.node
+        with pytest.raises(TimeoutError, match="gave no answer in 1.0 s"):
+            client.call(RunStep, "tuner/run_step", RunStep.Request(), timeout_s=1.0)
+        assert client.renewals == 1 and client.node is not old
+        res = client.call(RunStep, "tuner/run_step", RunStep.Request(), timeout_s=30.0)
+        assert res.message == "answer to request 2" and client.renewals == 1
+        # an idempotent call answered only through a spare participant: renewed as well
+        res = client.call(SetControllerMode, "controller/set_mode",
+                          SetControllerMode.Request(mode="idle"), timeout_s=30.0, retry_s=0.5)
+        assert int(res.message.split()[-1]) >= 2 and client.renewals == 2
+    finally:
+        client.close()
+
+
 def test_the_tuners_stage_asks_the_same_services_again_from_its_own_node(lossy_server):
     """RosStage (the tuner's calls) retries by the same list: set_mode is asked again and
     answered by the second request; an experiment times out after one request."""

@@ -37,17 +37,20 @@ def test_a_run_too_long_to_record_is_refused_at_arming_not_in_the_sample_path():
         assert got.done and got.fault == "" and len(got.position_m) == 3, got.message
 
 
-def test_a_finished_run_id_is_refused_instead_of_answered_as_armed():
-    """Reusing "r" answered "already armed" with success while nothing was armed, and
-    get_run gave the old trace as if it were new."""
+def test_a_run_id_reused_for_another_run_is_refused_and_a_retry_is_the_same_run():
+    """Reusing "r" for a new run answered "already armed" with success while nothing was
+    armed, and get_run gave the old trace as if it were new. A retry of the very request
+    (its reply lost; in realtime the run may have ended meanwhile) stays a success."""
     with in_process_node(ControllerNode) as node:
         assert node._on_start_run(_request("r", 2), StartRun.Response()).success
-        # a retry while it is still armed (a lost reply) is the same run
         again = node._on_start_run(_request("r", 2), StartRun.Response())
         assert again.success and "already armed" in again.message
         _feed(node, range(0, 4))
+        assert node.run is None and "r" in node.traces
+        again = node._on_start_run(_request("r", 2), StartRun.Response())
+        assert again.success and node.armed is None  # nothing armed twice
         res = node._on_start_run(_request("r", 2, start=10), StartRun.Response())
-        assert not res.success and "run r already ran" in res.message, res.message
+        assert not res.success and "armed with another request" in res.message, res.message
         assert node.armed is None
 
 

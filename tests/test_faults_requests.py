@@ -20,7 +20,13 @@ import random
 import time
 
 import pytest
-from fault_helpers import ControllerModes, StateWatch, open_loop_in_background, tuner_reported
+from fault_helpers import (
+    ControllerModes,
+    StateWatch,
+    open_loop_in_background,
+    tuner_call,
+    tuner_reported,
+)
 from graph_helpers import Graph, dds_footprint, group_members
 from nctf_bringup.client import GraphClient
 from nctf_msgs.msg import ControllerState
@@ -115,9 +121,13 @@ def assert_idle_and_safe(g, client) -> None:
 def test_unsafe_requests_are_refused_with_a_reason_and_leave_the_stage_idle(
         graph, srv, name, kwargs, reason):
     g, client = graph
-    res = client.call(srv, name, srv.Request(**kwargs), 60.0)
-    assert not res.success
-    assert reason in res.message, res.message
+    if name.startswith("tuner/"):
+        success, message = tuner_call(g, client, srv, name, srv.Request(**kwargs), 60.0)
+    else:  # controller/start_run: retried from a new participant if the reply is lost
+        res = client.call(srv, name, srv.Request(**kwargs), 60.0)
+        success, message = res.success, res.message
+    assert not success
+    assert reason in message, message
     assert_idle_and_safe(g, client)
 
 
@@ -126,10 +136,10 @@ def test_a_second_experiment_while_one_runs_is_refused_naming_the_first(graph):
     modes = ControllerModes(client)  # before the run: it lasts about 3 s
     th, out = open_loop_in_background(g.domain, record_s=3.0)
     try:
-        res = client.call(RunStep, "tuner/run_step",
-                          RunStep.Request(relative=True, step_m=1e-6), 30)
-        assert not res.success
-        assert "busy" in res.message and "run_open_loop" in res.message, res.message
+        success, message = tuner_call(g, client, RunStep, "tuner/run_step",
+                                      RunStep.Request(relative=True, step_m=1e-6), 30)
+        assert not success
+        assert "busy" in message and "run_open_loop" in message, message
         # the tuner arms its run after "started" (reset first: 250 ms once in CI, and a
         # run armed in between was taken and the experiment refused); wait for it to go
         modes.wait("open_loop")

@@ -18,13 +18,29 @@ class GraphClient:
     def __init__(self, domain: int, name: str = "graph_test_client") -> None:
         os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.domain = domain
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain)
-        self.node = rclpy.create_node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        self.name = name
+        self._open()
         self.retries = 0
         """Requests sent again because an answer did not come (see `is_idempotent`)."""
+        self.renewals = 0
+        """Participants replaced after a call got no answer (`renew`)."""
+
+    def _open(self) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=self.domain)
+        self.node = rclpy.create_node(self.name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def renew(self) -> None:
+        """Go on from a new participant. Called when a reply did not come: in the lost-path
+        mode (docs/faults.md) a participant that lost one reply lost every later one too
+        (a fresh clone, 2026-12-15: nine tests' calls in a row, each answered in the
+        server's log), so keeping it would fail every call after the first. Subscriptions
+        made with `subscribe` are not carried over."""
+        self.close()
+        self._open()
+        self.renewals += 1
 
     def call(self, srv_type, name: str, request, timeout_s: float = 300.0,
              poll: Callable[[], bool] | None = None, grace_s: float = 10.0,
@@ -42,6 +58,7 @@ class GraphClient:
         """
         deadline = time.monotonic() + timeout_s
         retry = is_idempotent(name, request)
+        lost = False
         first = self.node.create_client(srv_type, name)
         spare: GraphClient | None = None
         done_at = None
@@ -51,17 +68,20 @@ class GraphClient:
             futures = [first.call_async(request)]
             requests, asked = 1, time.monotonic()
             while True:
-                for f in futures:
+                for i, f in enumerate(futures):
                     if f.done():
                         self.retries += requests - 1
+                        lost = i > 0  # only a spare participant heard the answer
                         return f.result()
                 if not self.context.ok():  # SIGINT shut the context down
                     raise KeyboardInterrupt
                 now = time.monotonic()
                 if now > deadline:
+                    lost = True
                     raise TimeoutError(f"{name} gave no answer in {timeout_s} s"
                                        f" ({requests} requests)")
                 if done_at is not None and now > done_at + grace_s:
+                    lost = True
                     return None
                 if retry and now > asked + retry_s:
                     if spare is not None:
@@ -84,6 +104,8 @@ class GraphClient:
             self.node.destroy_client(first)
             if spare is not None:
                 spare.close()
+            if lost:
+                self.renew()
 
     def subscribe(self, msg_type, topic: str, callback, depth: int = 100) -> None:
         """Callbacks run while call() waits (e.g. the tuner's progress)."""

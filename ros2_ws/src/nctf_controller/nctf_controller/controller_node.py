@@ -73,6 +73,13 @@ PARAMS: dict[str, tuple[object, str, FloatingPointRange | None]] = {
 READ_ONLY = ("time_mode", "stream_depth")
 
 
+def _fields(msg) -> tuple:
+    """A message's field values, arrays as tuples: equal for equal requests (its CDR
+    bytes are not: the padding is not cleared)."""
+    return tuple((n, tuple(v) if not isinstance(v, (str, bytes, int, float, bool)) else v)
+                 for n in msg.get_fields_and_field_types() for v in [getattr(msg, n)])
+
+
 def nct_from_file(path: str) -> Nct:
     """An NCT saved as YAML: {e_knots, rate_knots, alpha} at the top or under "nct" (what
     the tuner's run_open_loop result file holds); ValueError naming what is wrong."""
@@ -307,21 +314,26 @@ class ControllerNode(Node):
                 opts["duration_s"] = math.inf
             spec = RunSpec(req.run_id, ControlSetup(req.mode, opts),
                            [int(i) for i in req.reference_index],
-                           [float(r) for r in req.reference_m], int(req.n_samples)).validate()
+                           [float(r) for r in req.reference_m], int(req.n_samples),
+                           _fields(req)).validate()
             ControllerCore(SAMPLE_PERIOD_S, self.core.u_max).configure(**spec.setup.kwargs())
         except ValueError as exc:
             res.success, res.message = False, f"run refused: {exc}"
             return res
         with self._lock:
-            if any(r is not None and r.run_id == req.run_id
-                   for r in (self.armed[0] if self.armed else None,
-                             self.run.spec if self.run else None)):
+            known = [s for s in (self.armed[0] if self.armed else None,
+                                 self.run.spec if self.run else None,
+                                 self.traces[req.run_id].spec if req.run_id in self.traces
+                                 else None) if s is not None and s.run_id == req.run_id]
+            if known and known[0].request == spec.request:
+                # a caller retrying after a lost response (in realtime the run may have
+                # started, or ended, meanwhile): the same run
                 res.success, res.message = True, f"run {req.run_id} already armed"
-                return res  # a caller retrying after a lost response
-            if req.run_id in self.traces:
+                return res
+            if known:
                 res.success, res.message = False, (
-                    f"run refused: run {req.run_id} already ran (controller/get_run has its "
-                    "trace); give a new run_id")
+                    f"run refused: run {req.run_id} was armed with another request "
+                    "(controller/get_run has its trace); give a new run_id")
                 return res
             if self.run is not None or self.armed is not None:
                 res.success, res.message = False, "run refused: another run is armed or going"

@@ -36,6 +36,9 @@ class RunSpec:
     reference_index: list[int]
     reference_m: list[float]
     n_samples: int
+    request: tuple = ()
+    """The request that armed it, field by field (the controller tells a retry from a new
+    run that reuses the id by it)."""
 
     def validate(self) -> RunSpec:
         """Raise ValueError with a reason for anything a controller must not run."""
