@@ -15,6 +15,7 @@
   <depend>rclpy</depend>
   <depend>nctf_msgs</depend>
   <depend>nctf_controller</depend>
+  <exec_depend>nctf_common</exec_depend>
   <exec_depend>ballscrew_sim</exec_depend>
   <depend>rosgraph_msgs</depend>
   <depend>std_msgs</depend>

@@ -136,10 +136,10 @@ class Listener:
         self._log = log
         self.renewals = 0
         """New participants made because the one before heard nothing."""
-        self._open()
-
-    def _open(self) -> None:
         self.client = GraphClient(self.domain, self.name)
+        self._subscribe()
+
+    def _subscribe(self) -> None:
         for msg_type, topic, callback, depth in self._subscriptions:
             self.client.subscribe(msg_type, topic, self._heard(callback), depth)
         self.heard_wall = time.monotonic()
@@ -163,8 +163,8 @@ class Listener:
         if self._log is not None:
             self._log(f"nothing on {topics} for over {self.silence_s:g} s; listening from a "
                       "new participant")
-        self.client.close()
-        self._open()
+        self.client.renew()
+        self._subscribe()
 
     def close(self) -> None:
         self.client.close()

@@ -15,6 +15,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
+from nctf_common.timing import SAMPLE_PERIOD_S
 from nctf_controller.design import linear_zeta_limit, macro_model, zeta_prac
 from nctf_controller.metrics import StaircaseResult, StepMetrics
 from nctf_controller.procedure import PaperSummary, TableRow, format_table
@@ -22,7 +23,7 @@ from nctf_controller.procedure import PaperSummary, TableRow, format_table
 from .bag.extract import experiment_table
 from .bag.reader import BagReader
 
-T = 2e-4
+T = SAMPLE_PERIOD_S
 
 
 class ReportError(RuntimeError):

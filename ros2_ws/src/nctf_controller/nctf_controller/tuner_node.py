@@ -76,6 +76,13 @@ def _or_default(v: float, default: float) -> float:
     return default if v == 0.0 else v
 
 
+def _alpha_and_k(req, ol: ex.OpenLoopResult | None) -> tuple[float, float]:
+    """alpha (1/s) and K (m/(A s)) as the request gives them, 0 meaning the open-loop
+    run's (`ol` may be None only when the request gives both)."""
+    return (_finite("alpha_per_s", _or_default(req.alpha_per_s, ol and ol.alpha), 1.0, 1e5),
+            _finite("k_m_per_a_s", _or_default(req.k_m_per_a_s, ol and ol.K), 1e-6, 10.0))
+
+
 class TunerNode(Node):
     """Services around experiments.py; state: the last NCT, KPu and compensators."""
 
@@ -280,8 +287,7 @@ class TunerNode(Node):
         tol = _finite("tolerance_a_s_per_mm", req.tolerance_a_s_per_mm, 0.0, hi)
         amp = _finite("oscillation_threshold_m", _or_default(req.oscillation_threshold_m,
                                                               30e-9), 1e-9, 1e-3)
-        alpha = _finite("alpha_per_s", _or_default(req.alpha_per_s, ol.alpha), 1.0, 1e5)
-        K = _finite("k_m_per_a_s", _or_default(req.k_m_per_a_s, ol.K), 1e-6, 10.0)
+        alpha, K = _alpha_and_k(req, ol)
         ug = ex.ultimate_gain_search(self.stage, ol.nct, lo * 1e3, hi * 1e3, step,
                                      self._start_m(), dur, abs_tol=tol * 1e3,
                                      min_amplitude_m=amp,
@@ -312,8 +318,7 @@ class TunerNode(Node):
         # the last open-loop run only for what is not given, and to load the NCT
         need_ol = req.load or not (req.alpha_per_s and req.k_m_per_a_s)
         ol = self._need_open_loop() if need_ol else None
-        alpha = _finite("alpha_per_s", _or_default(req.alpha_per_s, ol and ol.alpha), 1.0, 1e5)
-        K = _finite("k_m_per_a_s", _or_default(req.k_m_per_a_s, ol and ol.K), 1e-6, 10.0)
+        alpha, K = _alpha_and_k(req, ol)
         wts = list(req.omega_n_t) or [0.02, 0.1, 0.3]
         names = list(req.names) or [chr(ord("A") + i) for i in range(len(wts))]
         for w in wts:
