@@ -1,90 +1,128 @@
 #!/usr/bin/env python3
-"""Benchmark: lockstep rate through the ROS graph, and realtime late-command fraction.
+"""Benchmark of the 5 kHz loop through the ROS graph, the arrangements side by side.
 
-Starts the simulator and the controller as separate processes on a private domain
-(localhost only), puts the controller in NCTF mode holding position, and reads the
-simulator's stage/timing reports: lockstep samples per wall second and the ratio to
-real time (5 kHz); realtime late and missing commands over a 10 s run at 5 kHz.
-Run with the project's environment: source scripts/env.sh first.
+Starts the stage on a private domain (localhost only) as the composed process
+(nctf_bringup stage_container) or as separate simulator and controller processes, puts
+the controller in NCTF mode holding position, and reads the simulator's stage/timing:
+- lockstep: samples per wall second as a multiple of real time (5000 samples/s = 1.00x),
+  without and with the recorder taking every sample;
+- realtime, with the recorder on: "late" is every tick k at which the answer to sample
+  k-1 was not there (TimingStats.missing_commands: whether it came later or never), and
+  the watchdog trips.
+The last line reads
+`bench_graph: lockstep composed X.XXx, composed+recording X.XXx, lockstep separate X.XXx,
+realtime composed late P.PP% trips N, realtime separate late P.PP% trips N`.
+The machine's steal time and load move these figures from run to run: compare the
+arrangements within one run. Run with the project's environment (source scripts/env.sh).
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import sys
+import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
+import rclpy
+from graph import Graph
+from nctf_msgs.msg import TimingStats
+from nctf_msgs.srv import LoadNct, SetControllerMode, StartRecording, StopRecording
 
-import rclpy  # noqa: E402
-from graph_helpers import Graph  # noqa: E402
-from nctf_msgs.msg import TimingStats  # noqa: E402
-from nctf_msgs.srv import LoadNct, SetControllerMode  # noqa: E402
+NCTF_HOLD = (
+    (LoadNct, "controller/load_nct",
+     LoadNct.Request(error_m=[1e-3], error_rate_m_s=[0.505], alpha_per_s=505.0)),
+    (SetControllerMode, "controller/set_mode",
+     SetControllerMode.Request(mode="nctf", set_gains=True, kp_a_s_per_m=962.0,
+                               ki_a_per_m=1.27e5, antiwindup=True)),
+)
+"""The paper's NCT slope and compensator C gains, holding the table where it is."""
+NODES = {"composed": ("stage",), "separate": ("sim", "controller")}
 
 
-def measure(time_mode: str, seconds: float, executor: str) -> list[TimingStats]:
-    with Graph("auto", nodes=("sim", "controller"), time_mode=time_mode,
-               extra_env={"NCTF_EXECUTOR": executor}) as graph:
-        os.environ["ROS_DOMAIN_ID"] = str(graph.domain)
-        rclpy.init()
+@dataclass
+class Result:
+    reports: list[TimingStats]
+    recorded: str = ""
+
+    def real_time_factor(self) -> float:
+        r = self.reports[2:]  # the first reports include start-up
+        return sum(x.real_time_factor for x in r) / len(r) if r else float("nan")
+
+    def late(self) -> tuple[int, int, int]:
+        """(ticks, ticks without the answer to the previous sample, watchdog trips)."""
+        first, last = self.reports[1], self.reports[-1]
+        return (last.samples - first.samples, last.missing_commands - first.missing_commands,
+                last.watchdog_trips - first.watchdog_trips)
+
+
+def _call(node, srv, name: str, req, timeout_s: float = 20.0):
+    cli = node.create_client(srv, name)
+    if not cli.wait_for_service(timeout_sec=timeout_s):
+        raise RuntimeError(f"{name} not available")
+    fut = cli.call_async(req)
+    rclpy.spin_until_future_complete(node, fut, timeout_sec=timeout_s)
+    if not fut.done() or not fut.result().success:
+        raise RuntimeError(f"{name}: {fut.result().message if fut.done() else 'no answer'}")
+    return fut.result()
+
+
+def measure(arrangement: str, time_mode: str, seconds: float, record: bool) -> Result:
+    nodes = NODES[arrangement] + (("recorder",) if record and arrangement == "separate"
+                                  else ())
+    with tempfile.TemporaryDirectory() as tmp, \
+            Graph("auto", nodes=nodes, time_mode=time_mode, run_dir=Path(tmp) / "run") as g:
+        rclpy.init(domain_id=g.domain)
         node = rclpy.create_node("bench_graph")
         try:
-            return _collect(node, seconds)
+            reports: list[TimingStats] = []
+            node.create_subscription(TimingStats, "stage/timing", reports.append, 100)
+            for srv, name, req in NCTF_HOLD:
+                _call(node, srv, name, req)
+            if record:
+                _call(node, StartRecording, "recorder/start",
+                      StartRecording.Request(bag_path=str(Path(tmp) / "bag")))
+            t_end = time.monotonic() + seconds
+            while time.monotonic() < t_end:
+                rclpy.spin_once(node, timeout_sec=0.05)
+            text = ""
+            if record:
+                text = _call(node, StopRecording, "recorder/stop",
+                             StopRecording.Request(), timeout_s=60.0).message
+            return Result(reports, text)
         finally:
             node.destroy_node()
-            rclpy.shutdown()
-
-
-def _collect(node, seconds: float) -> list[TimingStats]:
-    reports: list[TimingStats] = []
-    node.create_subscription(TimingStats, "stage/timing", reports.append, 100)
-    for srv, name, req in (
-        (LoadNct, "controller/load_nct",
-         LoadNct.Request(error_m=[1e-3], error_rate_m_s=[0.505], alpha_per_s=505.0)),
-        (SetControllerMode, "controller/set_mode",
-         SetControllerMode.Request(mode="nctf", set_gains=True, kp_a_s_per_m=962.0,
-                                   ki_a_per_m=1.27e5, antiwindup=True)),
-    ):
-        cli = node.create_client(srv, name)
-        if not cli.wait_for_service(timeout_sec=20):
-            raise RuntimeError(f"{name} not available")
-        fut = cli.call_async(req)
-        rclpy.spin_until_future_complete(node, fut, timeout_sec=10)
-        if not fut.done() or not fut.result().success:
-            raise RuntimeError(f"{name}: {fut.result().message if fut.done() else 'no answer'}")
-    t_end = time.monotonic() + seconds
-    while time.monotonic() < t_end:
-        rclpy.spin_once(node, timeout_sec=0.05)
-    return reports
+            rclpy.try_shutdown()
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--seconds", type=float, default=10.0)
-    ap.add_argument("--executor", default="events", choices=("events", "single"))
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--lockstep-s", type=float, default=15.0)
+    ap.add_argument("--realtime-s", type=float, default=60.0)
     args = ap.parse_args()
-    rep = measure("lockstep", args.seconds, args.executor)
-    if len(rep) < 3:
-        print("lockstep: too few timing reports", rep)
-        return 1
-    b = rep[-1]
-    rtf = sum(r.real_time_factor for r in rep[2:]) / max(1, len(rep) - 2)
-    print(f"lockstep ({args.executor} executor): {rtf * 5000:.0f} samples/s = "
-          f"{rtf:.2f} x real time; mean state->command latency "
-          f"{b.mean_command_latency_s * 1e6:.0f} us")
-    rep = measure("realtime", args.seconds, args.executor)
-    first, last = rep[1], rep[-1]
-    n = last.samples - first.samples
-    late = last.late_commands - first.late_commands
-    missing = last.missing_commands - first.missing_commands
-    print(f"realtime ({args.executor} executor): {n} samples, late {late} "
-          f"({late / max(n, 1) * 100:.2f}%), missing {missing} ({missing / max(n, 1) * 100:.2f}%), "
-          f"watchdog trips {last.watchdog_trips - first.watchdog_trips}; command latency "
-          f"mean {last.mean_command_latency_s * 1e6:.0f} us, max "
-          f"{last.max_command_latency_s * 1e3:.1f} ms")
+    rtf: dict[str, float] = {}
+    for label, arrangement, record in (("lockstep composed", "composed", False),
+                                       ("composed+recording", "composed", True),
+                                       ("lockstep separate", "separate", False)):
+        res = measure(arrangement, "lockstep", args.lockstep_s, record)
+        rtf[label] = res.real_time_factor()
+        lat = res.reports[-1].mean_command_latency_s * 1e6
+        print(f"{label}: {rtf[label]:.2f}x real time, mean state->command {lat:.0f} us"
+              + (f"; {res.recorded}" if res.recorded else ""), flush=True)
+    late: dict[str, tuple[float, int]] = {}
+    for arrangement in ("composed", "separate"):
+        res = measure(arrangement, "realtime", args.realtime_s, True)
+        ticks, missing, trips = res.late()
+        late[arrangement] = (100.0 * missing / max(ticks, 1), trips)
+        print(f"realtime {arrangement} (recording): {ticks} ticks, {missing} without the "
+              f"answer to the previous sample, watchdog trips {trips}; {res.recorded}",
+              flush=True)
+    print(f"bench_graph: lockstep composed {rtf['lockstep composed']:.2f}x, "
+          f"composed+recording {rtf['composed+recording']:.2f}x, "
+          f"lockstep separate {rtf['lockstep separate']:.2f}x, "
+          f"realtime composed late {late['composed'][0]:.2f}% trips {late['composed'][1]}, "
+          f"realtime separate late {late['separate'][0]:.2f}% trips {late['separate'][1]}")
     return 0
 
 

@@ -2,12 +2,18 @@
 """Bring the NCTF stage graph up and down with one command, no ROS 2 distro needed.
 
     ./scripts/graph.py up [--record] [--time-mode lockstep|realtime] [--seed N]
-                          [--params FILE ...] [--domain-id D] [--nodes sim,controller]
+                          [--params FILE ...] [--domain-id D] [--separate]
+                          [--nodes stage,tuner | sim,controller,tuner,recorder]
     ./scripts/graph.py status
     ./scripts/graph.py down
     ./scripts/graph.py env          # export lines for a shell that talks to the graph
 
-`up` starts each node from the installed workspace (ros2_ws/install/<pkg>/lib/<pkg>/<exe>,
+By default the simulator, the controller and the recorder run composed in one process
+(`stage`: nctf_bringup stage_container, in-process handoff of the 5 kHz loop) beside the
+tuner; --separate starts each of them as its own process instead (sim, controller,
+recorder), as a user's own controller would stand in front of the stage.
+
+`up` starts each executable from the installed workspace (ros2_ws/install/<pkg>/lib/<pkg>/<exe>,
 as `ros2 run` would) as its own process in its own session and process group, with its
 output in <run dir>/<node>.log, waits (with a deadline) until every node is in the graph
 and serves its key services, writes the PIDs to <run dir>/graph.json and returns. `down`
@@ -85,24 +91,41 @@ class NodeSpec:
     node_name: str                # fully qualified name without the leading "/"
     services: tuple[str, ...]     # awaited before the node counts as ready
     optional: bool = False        # skipped with a message when not installed
+    composed: tuple[str, ...] = ()  # the other nodes of a composed process
+
+    @property
+    def node_names(self) -> tuple[str, ...]:
+        return (self.node_name, *self.composed)
+
+    @property
+    def label(self) -> str:
+        return "+".join(self.node_names)
 
 
+_SIM_SERVICES = ("/stage/reset", "/stage/release", "/stage/set_friction")
+_CONTROLLER_SERVICES = ("/controller/set_mode", "/controller/load_nct",
+                        "/controller/start_run", "/controller/get_run")
+_RECORDER_SERVICES = ("/recorder/start", "/recorder/stop")
 NODES: tuple[NodeSpec, ...] = (
-    NodeSpec("sim", "ballscrew_sim", "sim_node", "ballscrew_sim",
-             ("/stage/reset", "/stage/release", "/stage/set_friction")),
+    NodeSpec("stage", "nctf_bringup", "stage_container", "ballscrew_sim",
+             _SIM_SERVICES + _CONTROLLER_SERVICES + _RECORDER_SERVICES,
+             composed=("nctf_controller", "nctf_recorder")),
+    NodeSpec("sim", "ballscrew_sim", "sim_node", "ballscrew_sim", _SIM_SERVICES),
     NodeSpec("controller", "nctf_controller", "controller_node", "nctf_controller",
-             ("/controller/set_mode", "/controller/load_nct", "/controller/start_run",
-              "/controller/get_run")),
+             _CONTROLLER_SERVICES),
     NodeSpec("tuner", "nctf_controller", "tuner_node", "nctf_tuner",
              ("/tuner/run_open_loop", "/tuner/find_ultimate_gain",
               "/tuner/design_compensators", "/tuner/check_stability_limit",
               "/tuner/run_step", "/tuner/run_resolution_test", "/tuner/run_warm_up",
               "/tuner/run_full_tuning")),
     NodeSpec("recorder", "nctf_bringup", "recorder_node", "nctf_recorder",
-             ("/recorder/start", "/recorder/stop"), optional=True),
+             _RECORDER_SERVICES, optional=True),
 )
 NODE_BY_KEY = {n.key: n for n in NODES}
-DEFAULT_KEYS = ("sim", "controller", "tuner")
+DEFAULT_KEYS = ("stage", "tuner")
+"""The composed stage (simulator, controller, recorder in one process) and the tuner."""
+SEPARATE_KEYS = ("sim", "controller", "tuner")
+"""The same graph with the simulator and the controller as processes of their own."""
 
 
 # -- environment -------------------------------------------------------------------------
@@ -354,7 +377,9 @@ class Graph:
             default_domain() if domain_id is None else int(domain_id))
         self.install = Path(install).resolve()
         self._run_dir = run_dir
-        keys = list(nodes) + (["recorder"] if record and "recorder" not in nodes else [])
+        # the composed stage holds a recorder already
+        keys = list(nodes) + (["recorder"] if record and "recorder" not in nodes
+                              and "stage" not in nodes else [])
         unknown = [k for k in keys if k not in NODE_BY_KEY]
         if unknown:
             raise GraphError(f"unknown node(s) {unknown}; known: {list(NODE_BY_KEY)}")
@@ -385,10 +410,13 @@ class Graph:
         # The node name is set as launch's Node(name=...) does, so that the name the
         # readiness check waits for (and params-file sections) hold whatever the
         # executable calls itself.
-        ros_args: list[str] = ["-r", f"__node:={spec.node_name}"]
+        # (not for a composed process: the remap would rename every node in it)
+        ros_args: list[str] = [] if spec.composed else ["-r", f"__node:={spec.node_name}"]
         for f in self.params_files:
             ros_args += ["--params-file", str(f)]
-        if spec.key == "sim":
+        if spec.key in ("sim", "stage"):
+            # -p goes to every node of a composed process; only the simulator declares
+            # these (and the controller's time_mode follows the simulator's there)
             sim = dict(self.sim_params)
             if self.time_mode is not None:
                 sim["time_mode"] = self.time_mode
@@ -455,7 +483,8 @@ class Graph:
         while watching that no node died; all under one deadline."""
         t0 = time.monotonic()
         deadline = t0 + self.ready_timeout_s
-        want = {s.key: [s.node_name, *s.services] for s in specs}
+        want = {s.key: {"nodes": list(s.node_names), "services": list(s.services)}
+                for s in specs}
         probe = subprocess.Popen(
             [self.env_python(), str(Path(__file__).resolve()), "_probe",
              "--timeout", str(self.ready_timeout_s), "--want", json.dumps(want)],
@@ -578,15 +607,16 @@ def _probe(args: argparse.Namespace) -> int:
             nodes = {n.lstrip("/") if ns == "/" else f"{ns.strip('/')}/{n}"
                      for n, ns in node.get_node_names_and_namespaces()}
             services = {name for name, _ in node.get_service_names_and_types()}
-            for key, (name, *srvs) in list(want.items()):
-                if name in nodes and all(s in services for s in srvs):
+            for key, w in list(want.items()):
+                if set(w["nodes"]) <= nodes and set(w["services"]) <= services:
                     print(f"READY {key}", flush=True)
                     del want[key]
             if want:
                 time.sleep(0.1)  # a poll under the deadline; discovery runs meanwhile
-        for key, (name, *srvs) in want.items():
-            print(f"MISSING {key}: node {name} {'seen' if name in nodes else 'not seen'}, "
-                  f"services not seen: {[s for s in srvs if s not in services]}", flush=True)
+        for key, w in want.items():
+            print(f"MISSING {key}: nodes not seen: "
+                  f"{[n for n in w['nodes'] if n not in nodes]}, services not seen: "
+                  f"{[s for s in w['services'] if s not in services]}", flush=True)
         return 0 if not want else 1
     finally:
         node.destroy_node()
@@ -620,7 +650,8 @@ def cmd_up(args: argparse.Namespace) -> int:
               f"gone ({', '.join(k for k, a in alive.items() if not a)}); "
               f"run `{Path(sys.argv[0]).name} down` first", file=sys.stderr)
         return 1
-    keys = args.nodes.split(",") if args.nodes else list(DEFAULT_KEYS)
+    keys = (args.nodes.split(",") if args.nodes else
+            list(SEPARATE_KEYS if args.separate else DEFAULT_KEYS))
     g = Graph(args.domain_id, install=Path(args.install), run_dir=run_dir, nodes=keys,
               record=args.record, time_mode=args.time_mode, seed=args.seed,
               params_files=args.params, discovery=args.discovery,
@@ -644,7 +675,7 @@ def cmd_up(args: argparse.Namespace) -> int:
     for p in g.procs:
         p.popen = None  # the nodes outlive this command; `down` stops them by PID
     print(f"graph ready on ROS_DOMAIN_ID={g.domain} in {time.monotonic() - t0:.1f} s: "
-          f"{', '.join(f'{p.spec.node_name} (pid {p.pid})' for p in g.procs)}; "
+          f"{', '.join(f'{p.spec.label} (pid {p.pid})' for p in g.procs)}; "
           f"state {state_file}")
     return 0
 
@@ -687,7 +718,7 @@ def cmd_status(args: argparse.Namespace) -> int:
     print(f"ROS_DOMAIN_ID={state['domain']} started {state['started']} "
           f"(time_mode {state['time_mode'] or 'default'}, seed {state['seed']})")
     for p in g.procs:
-        print(f"  {p.spec.key:<10} {p.spec.node_name:<16} pid {p.pid:<8} "
+        print(f"  {p.spec.key:<10} {p.spec.label:<16} pid {p.pid:<8} "
               f"{'running' if alive[p.spec.key] else 'GONE'}  log {p.log}")
     for key in state.get("skipped", []):
         print(f"  {key:<10} (not installed, skipped)")
@@ -713,7 +744,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                          "localhost)")
     sub = ap.add_subparsers(dest="command", required=True)
     up = sub.add_parser("up", help="start the graph and wait until it is ready")
-    up.add_argument("--record", action="store_true", help="also start the recorder node")
+    up.add_argument("--record", action="store_true",
+                    help="also start the recorder node (composed: it is in the stage)")
+    up.add_argument("--separate", action="store_true",
+                    help="simulator and controller as processes of their own")
     up.add_argument("--nodes", help=f"comma-separated subset of {','.join(NODE_BY_KEY)}")
     up.add_argument("--time-mode", choices=("lockstep", "realtime"))
     up.add_argument("--seed", type=int, help="the simulator's noise seed")

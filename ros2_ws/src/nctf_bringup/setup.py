@@ -26,6 +26,7 @@ setup(
         "console_scripts": [
             "recorder_node = nctf_bringup.recorder_node:main",
             "replay_node = nctf_bringup.replay_node:main",
+            "stage_container = nctf_bringup.stage_container:main",
         ],
     },
 )

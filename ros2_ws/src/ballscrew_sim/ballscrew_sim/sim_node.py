@@ -33,7 +33,7 @@ import time
 
 import rclpy
 from builtin_interfaces.msg import Time
-from nctf_common import cdr
+from nctf_common import cdr, intra_process, realtime
 from nctf_common.node_main import run_node
 from nctf_common.qos import STREAM_DEPTH, TIME_MODES, control_loop_qos, stream_qos
 from nctf_common.timing import SAMPLE_PERIOD_S
@@ -119,14 +119,14 @@ class SimNode(Node):
         self.lockstep = mode == "lockstep"
 
         stream = stream_qos(self.cfg["stream_depth"])
-        self.pub_state = self.create_publisher(StageState, "stage/state", stream)
-        self.pub_truth = self.create_publisher(StageTruth, "stage/truth", stream)
+        self.pub_state = intra_process.publisher(self, StageState, "stage/state", stream)
+        self.pub_truth = intra_process.publisher(self, StageTruth, "stage/truth", stream)
         # /clock deep too (5 s at 1 kHz): with depth 10 a recorder lagging 10 ms lost clocks
-        self.pub_clock = self.create_publisher(
-            Clock, "/clock", QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
-        self.pub_timing = self.create_publisher(TimingStats, "stage/timing", 10)
-        self.create_subscription(CurrentCommand, "stage/current_command", self._on_command,
-                                 control_loop_qos(mode), raw=True)
+        self.pub_clock = intra_process.publisher(
+            self, Clock, "/clock", QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
+        self.pub_timing = intra_process.publisher(self, TimingStats, "stage/timing", 10)
+        intra_process.subscription(self, CurrentCommand, "stage/current_command",
+                                   self._on_command, control_loop_qos(mode))
         self.create_service(ResetStage, "stage/reset", self._on_reset)
         self.create_service(Trigger, "stage/release", self._on_release)
         self.create_service(RunUntil, "stage/run_until", self._on_run_until)
@@ -494,18 +494,29 @@ def spin_realtime(executor, node: SimNode, stop: threading.Event) -> None:
     machine stalled), the schedule restarts from now rather than racing to catch up."""
     if node.lockstep:
         return  # event-driven: the plain spin serves it
+    for line in realtime.tune_loop_thread():
+        node.get_logger().info(f"realtime loop: {line}")
     T = node.plant.params.sample_period_s
     next_t = time.perf_counter() + T
     while rclpy.ok() and not stop.is_set():
         now = time.perf_counter()
         if now >= next_t:
             node.realtime_tick()
+            # composed: the controller's answer to this sample is computed now, inside
+            # the tick (nothing queued otherwise)
+            intra_process.drain()
             next_t += T
             if now - next_t > 0.05:
                 next_t = now + T
             executor.spin_once(timeout_sec=0.0)
             continue
-        executor.spin_once(timeout_sec=next_t - now)
+        intra_process.spin_once(executor, next_t - now)
+
+
+def spin_stage(executor, nodes: list, stop: threading.Event) -> None:
+    """run_first for run_nodes: the realtime tick loop of the SimNode among `nodes`."""
+    sim = next(n for n in nodes if isinstance(n, SimNode))
+    spin_realtime(executor, sim, stop)
 
 
 def main(args=None) -> int:

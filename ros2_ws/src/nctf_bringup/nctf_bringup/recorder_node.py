@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from nctf_common import intra_process
 from nctf_msgs.srv import StartRecording, StopRecording
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -60,10 +61,14 @@ def subscription_qos(spec: TopicSpec) -> QoSProfile:
 
 
 class RecorderNode(Node):
-    """Wiring only: subscriptions -> Recording.receive; services -> open/close."""
+    """Wiring only: subscriptions -> Recording.receive; services -> open/close.
 
-    def __init__(self) -> None:
-        super().__init__("recorder")
+    Composed with the simulator and the controller (nctf_bringup.stage_container), it
+    takes their per-sample messages in-process (nctf_common.intra_process): every one,
+    with no DDS history in between."""
+
+    def __init__(self, node_name: str = "recorder") -> None:
+        super().__init__(node_name)
         for name, (default, text) in _PARAMS.items():
             self.declare_parameter(name, default, _descriptor(text))
         self._specs: dict[str, TopicSpec] = dict(DEFAULT_TOPICS)
@@ -102,8 +107,13 @@ class RecorderNode(Node):
                     return
                 data = got[0]
 
-        self._subs[topic] = self.create_subscription(
-            cls, topic, on_msg, subscription_qos(spec), raw=True)
+        def on_local(data: bytes, topic: str = topic) -> None:
+            rec = self.recording
+            if rec is not None:
+                rec.receive(topic, data)
+
+        self._subs[topic] = intra_process.subscription(
+            self, cls, topic, on_msg, subscription_qos(spec), local_callback=on_local)
 
     def _offered_qos(self, topic: str) -> list[dict[str, Any]]:
         """The publishers' QoS as rosbag2 records it; the expected one if none yet."""
@@ -167,7 +177,8 @@ class RecorderNode(Node):
         which no message has come yet."""
         late = []
         for t in topics:
-            listed, matched = self.count_publishers(t), self._subs[t].get_publisher_count()
+            listed = self.count_publishers(t)
+            matched = self._subs[t].get_publisher_count() + intra_process.local_publishers(t)
             if matched < listed:
                 late.append(f"{t} (matched {matched} of {listed})")
             elif listed and self._specs[t].stream and t not in flowing:
@@ -188,7 +199,8 @@ class RecorderNode(Node):
         lost its first of 25000 messages when this one was dropped); the messages
         after it stay queued in the subscription (KEEP_ALL), so the stream is unbroken.
         """
-        flowing: set[str] = set()
+        # an in-process publisher's messages reach this recorder from its first on
+        flowing = {t for t in topics if intra_process.local_publishers(t)}
         taken: list[tuple[str, bytes]] = []
         end = time.monotonic() + timeout_s
         while True:
@@ -262,8 +274,9 @@ class RecorderNode(Node):
         return self.close()
 
     def _take_all(self, rec: Recording) -> int:
-        """Take every queued message of every recorded subscription; returns how many."""
-        n = 0
+        """Take every queued message of every recorded subscription (and deliver a batch
+        of what in-process publishers queued); returns how many."""
+        n = intra_process.drain(intra_process.DRAIN_BATCH)
         for topic, sub in self._subs.items():
             if topic not in rec.topics:
                 continue
@@ -276,6 +289,10 @@ class RecorderNode(Node):
                 rec.receive(topic, got[0])
                 n += 1
         return n
+
+    def destroy_node(self) -> None:
+        self.close()  # an open bag is closed, not left without its summary
+        super().destroy_node()
 
     def close(self) -> Any:
         """Close the open bag (if any) and return what it holds."""
@@ -310,7 +327,6 @@ def main(argv: list[str] | None = None) -> int:
         pass
     finally:
         if node is not None:
-            node.close()  # an open bag is closed, not left without its summary
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

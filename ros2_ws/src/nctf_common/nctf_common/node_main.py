@@ -1,25 +1,42 @@
-"""One `main()` body for the project's nodes: init, spin, clean stop on SIGINT/SIGTERM."""
+"""One `main()` body for the project's nodes, alone or composed in one process: init,
+spin, clean stop on SIGINT/SIGTERM."""
 
 from __future__ import annotations
 
 import signal
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
+
+from . import intra_process
 
 
 def run_node(make_node: Callable[[], object], make_executor: Callable[[], Executor],
              args=None, spin_once_loop: bool = False,
              run_first: Callable[[Executor, object, threading.Event], None] | None = None
              ) -> int:
-    """Run a node until SIGINT/SIGTERM; exit code 0 for those normal stops.
+    """Run one node until SIGINT/SIGTERM (run_nodes with one node)."""
+    first = None if run_first is None else (
+        lambda executor, nodes, stop: run_first(executor, nodes[0], stop))
+    return run_nodes([make_node], make_executor, args, spin_once_loop, first)
 
-    run_first(executor, node, stop): a loop of the node's own that spins the executor
+
+def run_nodes(makers: Sequence[Callable[[], object]], make_executor: Callable[[], Executor],
+              args=None, spin_once_loop: bool = False,
+              run_first: Callable[[Executor, list, threading.Event], None] | None = None,
+              before_init: Callable[[], None] | None = None) -> int:
+    """Run nodes in one executor until SIGINT/SIGTERM; exit code 0 for those normal
+    stops. The nodes are made in order and destroyed in reverse order.
+
+    run_first(executor, nodes, stop): a loop of the nodes' own that spins the executor
     until `stop` is set or the context ends (the simulator's realtime ticks), run before
-    the plain spin.
+    the plain spin. before_init: called before rclpy.init (intra_process.enable).
+
+    The plain spin is intra_process.spin_once in a loop: it also delivers the in-process
+    messages of composed nodes (nothing to deliver otherwise).
 
     spin_once_loop: spin with spin_once(0.1) in a loop, for rclpy's EventsExecutor whose
     spin() does not return on SIGINT. The signal then only sets a flag that the loop
@@ -29,6 +46,8 @@ def run_node(make_node: Callable[[], object], make_executor: Callable[[], Execut
     teardown a second SIGINT (ros2 launch sends one after the terminal's) is ignored.
     """
     stop = threading.Event()
+    if before_init is not None:
+        before_init()
     if spin_once_loop:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
@@ -38,16 +57,17 @@ def run_node(make_node: Callable[[], object], make_executor: Callable[[], Execut
         # instead of raising KeyboardInterrupt inside whatever callback is running)
         signal.signal(signal.SIGINT, lambda *_: None)
         rclpy.init(args=args)
-    node = None
+    nodes: list = []
     executor = make_executor()
     try:
-        node = make_node()
-        executor.add_node(node)
+        for make in makers:
+            nodes.append(make())
+            executor.add_node(nodes[-1])
         if run_first is not None:
-            run_first(executor, node, stop)
+            run_first(executor, nodes, stop)
         if spin_once_loop:
             while rclpy.ok() and not stop.is_set():
-                executor.spin_once(timeout_sec=0.1)
+                intra_process.spin_once(executor, 0.1)
         else:
             executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -60,7 +80,7 @@ def run_node(make_node: Callable[[], object], make_executor: Callable[[], Execut
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         executor.shutdown()
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

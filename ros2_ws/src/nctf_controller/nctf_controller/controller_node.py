@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 import yaml
-from nctf_common import cdr
+from nctf_common import cdr, intra_process
 from nctf_common.node_main import run_node
 from nctf_common.qos import STREAM_DEPTH, TIME_MODES, control_loop_qos, stream_qos
 from nctf_common.timing import SAMPLE_PERIOD_S
@@ -100,8 +100,11 @@ def nct_from_file(path: str) -> Nct:
 class ControllerNode(Node):
     """Wiring only: the per-sample work is ControllerCore.step and Run.record."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, time_mode: str | None = None) -> None:
+        """time_mode: the stage's, when the composing process knows it (it overrides
+        the parameter, which is read-only)."""
+        overrides = [] if time_mode is None else [rclpy.Parameter("time_mode", value=time_mode)]
+        super().__init__(NODE_NAME, parameter_overrides=overrides)
         for name, (default, desc, rng) in PARAMS.items():
             d = ParameterDescriptor(description=desc, read_only=name in READ_ONLY)
             if rng is not None:
@@ -133,8 +136,10 @@ class ControllerNode(Node):
         self._lock = threading.Lock()
 
         stream = stream_qos(self.cfg["stream_depth"])
-        self.pub_cmd = self.create_publisher(CurrentCommand, "stage/current_command", stream)
-        self.pub_state = self.create_publisher(ControllerState, "controller/state", stream)
+        self.pub_cmd = intra_process.publisher(self, CurrentCommand, "stage/current_command",
+                                               stream)
+        self.pub_state = intra_process.publisher(self, ControllerState, "controller/state",
+                                                 stream)
         self._state_sub = self._subscribe_stage()
         self._resubscribed = 0
         self.create_subscription(PositionReference, "reference", self._on_reference, 10)
@@ -146,9 +151,9 @@ class ControllerNode(Node):
         self.get_logger().info("nctf_controller up: mode idle, no NCT loaded")
 
     def _subscribe_stage(self):
-        return self.create_subscription(
-            StageState, "stage/state", self._on_state,
-            control_loop_qos(self.cfg["time_mode"]), raw=True)
+        return intra_process.subscription(
+            self, StageState, "stage/state", self._on_state,
+            control_loop_qos(self.cfg["time_mode"]))
 
     def check_stage_heard(self) -> list[str]:
         """Every NO_STAGE_WARN_S until the first stage sample: what it logged (returned
