@@ -55,7 +55,7 @@ def run_graph(out: Path, seed: int, quick: bool, t0: float) -> tuple[Path, RunFu
     params.write_text(
         "nctf_tuner:\n  ros__parameters:\n    record: true\n"
         f"    bag_dir: '{bags}'\n    results_dir: '{out / 'results'}'\n")
-    with Graph("auto", nodes=("sim", "controller", "tuner"), record=True,
+    with Graph("auto", nodes=("stage", "tuner"), record=True,
                time_mode="lockstep", seed=seed, params_files=[params],
                run_dir=out / "logs", log=lambda line: say(t0, line)) as g:
         say(t0, f"graph up on ROS_DOMAIN_ID={g.domain}; running the full tuning")

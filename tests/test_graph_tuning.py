@@ -1,7 +1,9 @@
 """Issue 5: the tuner drives the stage through the graph and gets what the cores get.
 
-The graph (simulator, controller, tuner) runs as separate processes in lockstep on a
-private domain; the same procedure runs in-process on the same plant and seed. Lockstep
+The graph (the composed stage, as graph.py starts it by default, and the tuner) runs in
+lockstep on a private domain; the same procedure runs in-process on the same plant and
+seed (separate simulator and controller processes give the same samples as the composed
+stage: tests/test_composed_stage.py). Lockstep
 is deterministic, so the results must be identical, not just close, warm-up heating
 included: within an experiment the simulator steps exactly the runs' samples and holds
 the stage in between (stage/run_until), as the in-process stage does not step between
@@ -38,8 +40,7 @@ SEED = 3
 
 @pytest.fixture(scope="module")
 def graph():
-    with Graph("auto", nodes=("sim", "controller", "tuner"), time_mode="lockstep",
-               seed=SEED) as g:
+    with Graph("auto", nodes=("stage", "tuner"), time_mode="lockstep", seed=SEED) as g:
         client = GraphClient(g.domain)
         try:
             yield g, client
@@ -135,7 +136,7 @@ def test_bad_requests_are_refused_with_a_reason_and_the_graph_keeps_running(
 def test_a_refused_mode_change_leaves_the_gains_as_they_were():
     from rcl_interfaces.srv import GetParameters
 
-    with Graph("auto", nodes=("sim", "controller"), time_mode="lockstep") as g:
+    with Graph("auto", nodes=("stage",), time_mode="lockstep") as g:
         client = GraphClient(g.domain)
         try:
             res = client.call(SetControllerMode, "controller/set_mode", SetControllerMode.Request(

@@ -1,13 +1,13 @@
-"""A tuner experiment in realtime mode: it completes, and says how much the controller
-missed (a Python controller on a shared machine does not keep up with 5 kHz of wall
-time). Before, the first missed sample ended the run as "stage reset mid-run".
+"""A tuner experiment in realtime mode on the composed stage: it completes and gives
+the lockstep design quantities, because the controller's answer to each sample is
+computed inside the simulator's 5 kHz tick (in-process handoff), so the plant sees the
+same commands as in lockstep unless a tick itself comes late.
 
-The open-loop run's K (Eq. 2) depends on the final displacement, which missed samples
-(held for at most a few ms, on a table that comes to rest over ~1 s) hardly change, but
-the applied pulse does vary: a late command leaves the last current on for a sample.
-Measured on this machine K came out within 4% of lockstep's in seven runs; the test
-allows 15%. alpha, from the sub-micrometre circling, is not checked: held samples there
-make it meaningless in realtime (1.8 to 500 1/s), which is why the message says so.
+alpha (the NCT's inclination near the origin, from the sub-micrometre part of the
+deceleration) is the sensitive one: across two processes, where 16-22% of commands came
+late, it ranged from 1.8 to 500 1/s. The bound here is 10% for both alpha and K; on
+this machine, loaded by other jobs, both came out equal to lockstep's to 3 digits. Where
+samples are missed all the same, the message says how many, and the run still completes.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ UR_A, TR_S, RECORD_S = 6.0, 0.2, 1.5
 
 def test_open_loop_experiment_in_realtime_completes_and_reports_missed_samples():
     lockstep = ex.open_loop_experiment(InProcessStage(BallscrewPlant()), UR_A, TR_S, RECORD_S)
-    with Graph("auto", nodes=("sim", "controller", "tuner"), time_mode="realtime") as g:
+    with Graph("auto", nodes=("stage", "tuner"), time_mode="realtime") as g:
         client = GraphClient(g.domain)
         try:
             # A reply can be lost on a loaded machine (docs/faults.md, seen here once in
@@ -47,7 +47,9 @@ def test_open_loop_experiment_in_realtime_completes_and_reports_missed_samples()
     k = float(re.search(r"K ([\d.]+) mm/\(A s\)", message)[1]) * 1e-3
     if res is not None:
         assert res.success and res.k_m_per_a_s == pytest.approx(k, abs=1e-5)
-    assert k == pytest.approx(lockstep.K, rel=0.15)
+    assert k == pytest.approx(lockstep.K, rel=0.10)
+    alpha = float(re.search(r"alpha ([\d.]+) 1/s", message)[1])
+    assert alpha == pytest.approx(lockstep.alpha, rel=0.10)
     n = round(RECORD_S / 2e-4)
     missed = re.search(r"the controller missed (\d+) of (\d+) samples", message)
     if missed:  # none missed is possible on a fast machine: then no note

@@ -3,6 +3,12 @@
     ros2 launch nctf_bringup stage.launch.py
     ros2 launch nctf_bringup stage.launch.py time_mode:=realtime seed:=3 record:=true
     ros2 launch nctf_bringup stage.launch.py params_file:=/path/to/overrides.yaml
+    ros2 launch nctf_bringup stage.launch.py composed:=false
+
+composed:=true (the default) runs the simulator, the controller and the recorder in one
+process (nctf_bringup stage_container: the 5 kHz loop handed over in-process, the
+recorder there whether or not record is set); composed:=false starts them as processes
+of their own, as when a controller of your own stands in front of the stage.
 
 Each node loads its parameter YAML from this package's config/ (stage_table1.yaml,
 controller.yaml, tuner.yaml: the nodes' defaults, written out), then params_file if
@@ -24,7 +30,9 @@ from launch_ros.actions import Node
 ARGS = {
     "time_mode": ("lockstep", "lockstep (deterministic) or realtime (5 kHz wall clock)"),
     "seed": ("", "the simulator's laser noise seed; '': the parameter files' (0)"),
-    "record": ("false", "also start the recorder node (recorder/start, recorder/stop)"),
+    "composed": ("true", "simulator, controller and recorder in one process"),
+    "record": ("false", "separate processes: also start the recorder node (composed: the "
+               "recorder is always in the stage process)"),
     "params_file": ("", "extra ROS parameter YAML for every node, applied last"),
     "stage_params": ("", "stage parameter YAML; '': config/stage_table1.yaml"),
     "controller_params": ("", "controller parameter YAML; '': config/controller.yaml"),
@@ -46,19 +54,30 @@ def _nodes(context):
     if arg("time_mode") not in ("lockstep", "realtime"):
         raise ValueError(f"time_mode:={arg('time_mode')}: expected lockstep or realtime")
     ros_args = ["--log-level", arg("log_level")]
+    seed = {"seed": int(arg("seed"))} if arg("seed") else {}
+    tuner = Node(package="nctf_controller", executable="tuner_node", name="nctf_tuner",
+                 parameters=files("tuner_params", "tuner.yaml"),
+                 output="screen", ros_arguments=ros_args)
+    if arg("composed").lower() in ("true", "1", "yes"):
+        # no name=: it would rename every node of the process; the files' sections are
+        # keyed by the node names, and -p-style dict entries go to every node (only the
+        # simulator declares seed; the controller's time_mode follows the simulator's)
+        stage = Node(package="nctf_bringup", executable="stage_container",
+                     parameters=[*files("stage_params", "stage_table1.yaml"),
+                                 *files("controller_params", "controller.yaml"),
+                                 {"time_mode": arg("time_mode"), **seed}],
+                     output="screen", ros_arguments=ros_args)
+        return [stage, tuner]
     nodes = [
         Node(package="ballscrew_sim", executable="sim_node", name="ballscrew_sim",
              parameters=[*files("stage_params", "stage_table1.yaml"),
-                         {"time_mode": arg("time_mode"),
-                          **({"seed": int(arg("seed"))} if arg("seed") else {})}],
+                         {"time_mode": arg("time_mode"), **seed}],
              output="screen", ros_arguments=ros_args),
         Node(package="nctf_controller", executable="controller_node", name="nctf_controller",
              parameters=[*files("controller_params", "controller.yaml"),
                          {"time_mode": arg("time_mode")}],
              output="screen", ros_arguments=ros_args),
-        Node(package="nctf_controller", executable="tuner_node", name="nctf_tuner",
-             parameters=files("tuner_params", "tuner.yaml"),
-             output="screen", ros_arguments=ros_args),
+        tuner,
     ]
     if arg("record").lower() in ("true", "1", "yes"):
         nodes.append(Node(package="nctf_bringup", executable="recorder_node",
