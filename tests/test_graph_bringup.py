@@ -60,17 +60,21 @@ def cleanup(pids: dict[str, int]) -> None:
             stop_pid(p, grace_s=5)
 
 
-def test_graph_up_status_twice_down_leaves_no_strays(tmp_path):
+@pytest.mark.parametrize(("flags", "keys"), [
+    ((), {"stage", "tuner"}),  # the default: the composed stage process and the tuner
+    (("--separate",), {"sim", "controller", "tuner"}),
+])
+def test_graph_up_status_twice_down_leaves_no_strays(tmp_path, flags, keys):
     run_dir = tmp_path / "run"
     pids: dict[str, int] = {}
     with domain_id() as dom:
         o = opts(dom, run_dir)
         try:
-            up = run([*GRAPH, *o, "up"])
+            up = run([*GRAPH, *o, "up", *flags])
             assert up.returncode == 0, up.stdout + up.stderr
             assert f"graph ready on ROS_DOMAIN_ID={dom}" in up.stdout
             pids = pids_of(run_dir)
-            assert set(pids) == {"sim", "controller", "tuner"}
+            assert set(pids) == keys
             for p in pids.values():  # each node leads its own session and process group
                 assert graph.is_running(p)
                 assert os.getpgid(p) == p and os.getsid(p) == p
@@ -80,7 +84,7 @@ def test_graph_up_status_twice_down_leaves_no_strays(tmp_path):
             assert pids_of(run_dir) == pids
 
             st = run([*GRAPH, *o, "status"])
-            assert st.returncode == 0 and st.stdout.count("running") == 3, st.stdout
+            assert st.returncode == 0 and st.stdout.count("running") == len(keys), st.stdout
 
             cli = run([*CLI, *o, "status"], timeout=60)
             assert cli.returncode == 0, cli.stdout + cli.stderr

@@ -35,7 +35,13 @@ import rclpy
 from builtin_interfaces.msg import Time
 from nctf_common import cdr, intra_process, realtime
 from nctf_common.node_main import run_node
-from nctf_common.qos import STREAM_DEPTH, TIME_MODES, control_loop_qos, stream_qos
+from nctf_common.qos import (
+    STREAM_DEPTH,
+    TIME_MODES,
+    control_loop_qos,
+    stream_depth_default,
+    stream_qos,
+)
 from nctf_common.timing import SAMPLE_PERIOD_S
 from nctf_msgs.msg import CurrentCommand, StageState, StageTruth, TimingStats
 from nctf_msgs.srv import ResetStage, RunUntil, SetFrictionCondition
@@ -64,7 +70,8 @@ NODE_PARAMS: dict[str, tuple[object, str]] = {
     "stats_every": (500, "publish stage/timing every N samples"),
     "lockstep_resend_s": (0.5, "lockstep: republish the waiting sample after this wall time"),
     "stream_depth": (STREAM_DEPTH, "history of stage/state and stage/truth (samples): how "
-                     "far a reliable reader may lag without loss; start-up only"),
+                     "far a reliable reader outside the process may lag without loss "
+                     "(default 5000; 100 in the composed stage); start-up only"),
 }
 READ_ONLY = ("time_mode", "stream_depth", "sample_period_s")
 
@@ -99,6 +106,8 @@ class SimNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         for name, (default, desc) in NODE_PARAMS.items():
+            if name == "stream_depth":
+                default = stream_depth_default()  # shallow in the composed stage
             self.declare_parameter(name, default, ParameterDescriptor(
                 description=desc, read_only=name in READ_ONLY))
         for name, value in flat_params(StageParams()).items():

@@ -26,7 +26,13 @@ import rclpy
 import yaml
 from nctf_common import cdr, intra_process
 from nctf_common.node_main import run_node
-from nctf_common.qos import STREAM_DEPTH, TIME_MODES, control_loop_qos, stream_qos
+from nctf_common.qos import (
+    STREAM_DEPTH,
+    TIME_MODES,
+    control_loop_qos,
+    stream_depth_default,
+    stream_qos,
+)
 from nctf_common.timing import SAMPLE_PERIOD_S
 from nctf_msgs.msg import ControllerState, CurrentCommand, PositionReference, StageState
 from nctf_msgs.srv import GetRun, LoadNct, SetControllerMode, StartRun
@@ -67,8 +73,9 @@ PARAMS: dict[str, tuple[object, str, FloatingPointRange | None]] = {
     "time_mode": ("lockstep", "the simulator's time mode, lockstep or realtime: the "
                   "stage/state QoS (reliable, best effort); start-up only", None),
     "stream_depth": (STREAM_DEPTH, "history of stage/current_command and controller/state "
-                     "(samples): how far a reliable reader may lag without loss; start-up "
-                     "only", None),
+                     "(samples): how far a reliable reader outside the process may lag "
+                     "without loss (default 5000; 100 in the composed stage); start-up only",
+                     None),
 }
 READ_ONLY = ("time_mode", "stream_depth")
 
@@ -106,6 +113,8 @@ class ControllerNode(Node):
         overrides = [] if time_mode is None else [rclpy.Parameter("time_mode", value=time_mode)]
         super().__init__(NODE_NAME, parameter_overrides=overrides)
         for name, (default, desc, rng) in PARAMS.items():
+            if name == "stream_depth":
+                default = stream_depth_default()  # shallow in the composed stage
             d = ParameterDescriptor(description=desc, read_only=name in READ_ONLY)
             if rng is not None:
                 d.floating_point_range = [rng]
