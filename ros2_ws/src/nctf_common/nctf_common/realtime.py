@@ -36,14 +36,16 @@ def set_timer_slack(ns: int = 1) -> str:
     return f"timer slack {ns} ns"
 
 
-def pin_to_core() -> str:
-    """Pin the calling thread to the last core it may use (the first is where the
-    kernel's interrupt work tends to land)."""
+def pin_to_core(index: int = -1) -> str:
+    """Pin the calling thread to one of the cores it may use: by default the last (the
+    first is where the kernel's interrupt work tends to land); a controller of its own
+    takes the first, so the two ends of the loop do not share a core."""
     cores = sorted(os.sched_getaffinity(0))
     if len(cores) < 2:
         return "affinity: one core only, not pinned"
-    os.sched_setaffinity(0, {cores[-1]})
-    return f"pinned to core {cores[-1]} of {len(cores)}"
+    core = cores[index]
+    os.sched_setaffinity(0, {core})
+    return f"pinned to core {core} of {len(cores)}"
 
 
 def use_fifo(priority: int = FIFO_PRIORITY) -> str:
@@ -54,15 +56,16 @@ def use_fifo(priority: int = FIFO_PRIORITY) -> str:
     return f"SCHED_FIFO priority {priority}"
 
 
-def tune_loop_thread() -> list[str]:
-    """Apply the settings NCTF_RT asks for to the calling thread; what was done, one
-    line each, for the node's log."""
+def tune_loop_thread(core: int = -1) -> list[str]:
+    """Apply the settings NCTF_RT asks for to the calling thread (pinned to cores[core]);
+    what was done, one line each, for the node's log. For realtime only: a lockstep loop
+    runs flat out, and under SCHED_FIFO it would starve every other task on its core."""
     wanted = _wanted()
     said = []
     if "slack" in wanted:
         said.append(set_timer_slack())
     if "affinity" in wanted:
-        said.append(pin_to_core())
+        said.append(pin_to_core(core))
     if "fifo" in wanted:
         said.append(use_fifo())
     if "gc" in wanted:
