@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from .columns import Columns, read_columns
 from .reader import BagError, BagReader
 
 __all__ = [
@@ -147,53 +148,45 @@ class Samples:
         return float(np.median(d_ns)) / 1e9
 
 
-def _sorted_unique(index: list[int], *cols: list[Any]) -> tuple[np.ndarray, ...]:
-    idx = np.asarray(index, dtype=np.int64)
+def _sorted_unique(index: np.ndarray, *cols: np.ndarray) -> tuple[np.ndarray, ...]:
+    idx = index.astype(np.int64)
     order = np.argsort(idx, kind="stable")
     idx = idx[order]
     keep = np.ones(idx.size, dtype=bool)
     keep[1:] = idx[1:] != idx[:-1]  # a duplicate sample keeps its first copy
     sel = order[keep]
-    return (idx[keep], *(np.asarray(c, dtype=object if isinstance(c[0], str) else None)[sel]
-                         if c else np.asarray(c) for c in cols))
+    return (idx[keep], *(c[sel] for c in cols))
+
+
+def _column(cols: Columns, name: str, dtype: Any, default: Any = 0) -> np.ndarray:
+    """A field as ``dtype``; ``default`` for a bag whose definition lacks it."""
+    if name in cols:
+        return cols[name].astype(dtype)
+    return np.full(len(cols), default, dtype=dtype)
 
 
 def load_samples(bag: BagReader) -> Samples:
-    """Decode the stage state, controller state, command and timing streams once."""
+    """Decode the stage state, controller state, command and timing streams once, all
+    messages of a topic at once (bag.columns)."""
     bag.require([STATE_TOPIC])
-    s_i, s_x, s_c, s_sat, s_f, s_t = [], [], [], [], [], []
-    c_i, c_r, c_e, c_de, c_n, c_fz = [], [], [], [], [], []
-    k_i, k_u = [], []
-    timing: list[tuple[int, int, int]] = []
-    topics = [STATE_TOPIC, CONTROLLER_TOPIC, COMMAND_TOPIC, TIMING_TOPIC]
-    for raw, m in bag.decoded(topics):
-        if raw.topic == STATE_TOPIC:
-            s_i.append(m.sample_index)
-            s_x.append(m.position_m)
-            s_c.append(m.current_a)
-            s_sat.append(m.amplifier_saturated)
-            s_f.append(getattr(m, "fault", ""))
-            s_t.append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)
-        elif raw.topic == CONTROLLER_TOPIC:
-            c_i.append(m.sample_index)
-            c_r.append(m.reference_m)
-            c_e.append(m.error_m)
-            c_de.append(m.error_rate_m_s)
-            c_n.append(m.nct_rate_m_s)
-            c_fz.append(m.integrator_frozen)
-        elif raw.topic == COMMAND_TOPIC:
-            k_i.append(m.sample_index)
-            k_u.append(m.current_a)
-        else:
-            timing.append((m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec,
-                           int(m.late_commands), int(m.missing_commands)))
-    si, sx, sc, ssat, sf, st = _sorted_unique(s_i, s_x, s_c, s_sat, s_f, s_t)
-    ci, cr, ce, cde, cn, cfz = _sorted_unique(c_i, c_r, c_e, c_de, c_n, c_fz)
-    ki, ku = _sorted_unique(k_i, k_u)
-    return Samples(si, sx.astype(float), sc.astype(float), ssat.astype(bool), list(sf),
-                   st.astype(np.int64), ci, cr.astype(float), ce.astype(float),
-                   cde.astype(float), cn.astype(float), cfz.astype(bool), ki,
-                   ku.astype(float), sorted(timing))
+    cols = read_columns(bag, [STATE_TOPIC, CONTROLLER_TOPIC, COMMAND_TOPIC, TIMING_TOPIC])
+    s, c, k, t = (cols[x] for x in (STATE_TOPIC, CONTROLLER_TOPIC, COMMAND_TOPIC,
+                                    TIMING_TOPIC))
+    si, sx, sc, ssat, sf, st = _sorted_unique(
+        _column(s, "sample_index", np.int64), _column(s, "position_m", float),
+        _column(s, "current_a", float), _column(s, "amplifier_saturated", bool),
+        _column(s, "fault", object, ""), s.stamp_ns() if len(s) else np.zeros(0, np.int64))
+    ci, cr, ce, cde, cn, cfz = _sorted_unique(
+        _column(c, "sample_index", np.int64), _column(c, "reference_m", float),
+        _column(c, "error_m", float), _column(c, "error_rate_m_s", float),
+        _column(c, "nct_rate_m_s", float), _column(c, "integrator_frozen", bool))
+    ki, ku = _sorted_unique(_column(k, "sample_index", np.int64),
+                            _column(k, "current_a", float))
+    timing = sorted(zip(t.stamp_ns().tolist(), _column(t, "late_commands", np.int64).tolist(),
+                        _column(t, "missing_commands", np.int64).tolist(), strict=True)
+                    ) if len(t) else []
+    return Samples(si, sx, sc, ssat, sf.tolist(), st, ci, cr, ce, cde, cn, cfz,
+                   ki, ku, timing)
 
 
 @dataclass

@@ -1,12 +1,14 @@
 """Read a rosbag2 MCAP bag from the bag alone, with clear errors; no rclpy.
 
 The normal path seeks through the MCAP summary (chunk indexes) and yields messages in
-log-time order. A bag that was cut short or damaged has no usable summary: then the
-file is read record by record from the start, each chunk decompressed on its own, and
-everything up to the damage (and any intact chunk after it, when the record framing
-survives) is returned in time order; every problem met is kept in ``problems`` with the
-file and byte offset. Types are decoded with rosbags from the schemas stored in the bag,
-so the project need not be installed to analyse a bag.
+log-time order; ``payloads`` gives a topic's messages all at once instead (each chunk
+decompressed once, the records located through the message indexes with numpy), for
+the vectorised decoding of bag.columns. A bag that was cut short or damaged has no
+usable summary: then the file is read record by record from the start, each chunk
+decompressed on its own, and everything up to the damage (and any intact chunk after
+it, when the record framing survives) is returned in time order; every problem met is
+kept in ``problems`` with the file and byte offset. Types are decoded with rosbags from
+the schemas stored in the bag, so the project need not be installed to analyse a bag.
 """
 
 from __future__ import annotations
@@ -18,14 +20,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader, breakup_chunk
-from mcap.records import Channel, Chunk, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, ChunkIndex, Message, Schema
+from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
 from .metadata import METADATA_FILE, MetadataError, read_metadata
 
-__all__ = ["BagError", "BagReader", "MissingTopicError", "RawMessage", "TopicSummary"]
+__all__ = ["BagError", "BagReader", "MissingTopicError", "Payloads", "RawMessage",
+           "TopicSummary"]
 
 
 class BagError(RuntimeError):
@@ -46,6 +51,32 @@ class RawMessage:
     publish_time_ns: int
     data: bytes
     sequence: int
+
+
+@dataclass(frozen=True)
+class Payloads:
+    """The serialized messages of one topic in log-time order, as offsets into one byte
+    buffer: numpy can then read a field of every message at once (bag.columns) instead
+    of one Python object per message."""
+
+    topic: str
+    type: str
+    buffer: np.ndarray
+    """uint8; may hold other topics' bytes too (the decompressed chunks, shared)."""
+    starts: np.ndarray
+    """int64: offset in ``buffer`` of each message's CDR bytes."""
+    lengths: np.ndarray
+    """int64: each message's CDR length."""
+    log_time_ns: np.ndarray
+    """int64: each message's log time."""
+
+    def __len__(self) -> int:
+        return int(self.starts.size)
+
+    def data(self, i: int) -> bytes:
+        """The CDR bytes of message ``i``."""
+        a = int(self.starts[i])
+        return self.buffer[a:a + int(self.lengths[i])].tobytes()
 
 
 @dataclass
@@ -94,6 +125,7 @@ class BagReader:
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._counts: dict[int, int] = {}
+        self._chunk_indexes: list[ChunkIndex] = []
         self._seekable = False
         self._fallback: list[RawMessage] | None = None
         self._typestore: Any = None
@@ -148,6 +180,8 @@ class BagReader:
             self._schemas = dict(summary.schemas)
             self._channels = dict(summary.channels)
             self._counts = dict(summary.statistics.channel_message_counts)
+            self._chunk_indexes = sorted(summary.chunk_indexes,
+                                         key=lambda c: c.chunk_start_offset)
             self._seekable = True
         except _READ_ERRORS as exc:
             self.problems.append(f"{self.mcap_path}: summary unreadable ({_why(exc)}); "
@@ -268,6 +302,92 @@ class BagReader:
                 raise BagError(f"{self.mcap_path}: corrupt chunk while reading "
                                f"({_why(exc)})") from exc
 
+    def payloads(self, topics: Sequence[str]) -> dict[str, Payloads]:
+        """Every message of each of ``topics`` at once, in log-time order (ties in file
+        order, as ``messages`` yields them); a topic the bag lacks has none.
+
+        Each chunk holding one of the topics is decompressed once; its records are found
+        through the chunk's message indexes (read with numpy, a record walk for a chunk
+        without them), and the shared buffer is every such chunk's records end to end.
+        """
+        if self._fallback is not None:
+            return {t: self._payloads_of_list(t) for t in topics}
+        want = {cid: ch.topic for cid, ch in self._channels.items() if ch.topic in topics}
+        pieces: list[bytes] = []
+        found: dict[int, list[np.ndarray]] = {cid: [] for cid in want}
+        ends: dict[int, list[np.ndarray]] = {cid: [] for cid in want}
+        base = 0
+        with open(self.mcap_path, "rb") as fh:
+            for ci in self._chunk_indexes:
+                chans = [c for c in want if c in ci.message_index_offsets] \
+                    if ci.message_index_offsets else list(want)
+                if not chans:
+                    continue
+                try:
+                    fh.seek(ci.chunk_start_offset + 1 + 8)
+                    chunk = Chunk.read(ReadDataStream(fh))
+                    stream, size = get_chunk_data_stream(chunk)
+                    records = stream.read(size)
+                    if ci.message_index_offsets:
+                        fh.seek(ci.chunk_start_offset + ci.chunk_length)
+                        index = fh.read(ci.message_index_length)
+                        offs = _index_offsets(index, ci, chans)
+                    else:
+                        offs = _walk_records(records, chans)
+                except _READ_ERRORS as exc:
+                    raise BagError(f"{self.mcap_path}: corrupt chunk at byte "
+                                   f"{ci.chunk_start_offset} while reading "
+                                   f"({_why(exc)})") from exc
+                for cid, off in offs.items():
+                    found[cid].append(base + off)
+                    ends[cid].append(np.full(off.size, base + len(records), np.int64))
+                pieces.append(records)
+                base += len(records)
+        buf = np.frombuffer(b"".join(pieces), np.uint8)
+        out = {t: Payloads(t, "", buf, *(np.zeros(0, np.int64),) * 3) for t in topics}
+        for cid, topic in want.items():
+            rec = np.concatenate(found[cid]) if found[cid] else np.zeros(0, np.int64)
+            end = np.concatenate(ends[cid]) if ends[cid] else np.zeros(0, np.int64)
+            out[topic] = self._payloads_of_records(topic, cid, buf, rec, end)
+        return out
+
+    def _payloads_of_records(self, topic: str, cid: int, buf: np.ndarray, rec: np.ndarray,
+                             end: np.ndarray) -> Payloads:
+        """Payloads of the Message records at ``rec`` (their chunk ending at ``end``),
+        checked to be Message records of channel ``cid`` inside their chunk."""
+        ok = rec + 31 <= end  # opcode, length, channel, sequence, log and publish time
+        head = np.where(ok, rec, 0)
+        if buf.size < 31:
+            ok[:] = False
+        else:
+            view = np.lib.stride_tricks.sliding_window_view(buf, 31)[head]
+            length = view[:, 1:9].copy().view("<u8").ravel().astype(np.int64)
+            channel = view[:, 9:11].copy().view("<u2").ravel()
+            log_time = view[:, 15:23].copy().view("<u8").ravel().astype(np.int64)
+            ok &= (view[:, 0] == 0x05) & (channel == cid) & (length >= 22) & \
+                (rec + 9 + length <= end)
+        if not np.all(ok):
+            bad = int(rec[~ok][0])
+            raise BagError(f"{self.mcap_path}: corrupt chunk while reading (the message "
+                           f"index of {topic} points at no message record of it, at byte "
+                           f"{bad} of the decompressed chunks)")
+        if rec.size == 0:
+            return Payloads(topic, self._type_of(self._channels[cid]), buf,
+                            *(np.zeros(0, np.int64),) * 3)
+        order = np.lexsort((rec, log_time))
+        return Payloads(topic, self._type_of(self._channels[cid]), buf, rec[order] + 31,
+                        length[order] - 22, log_time[order])
+
+    def _payloads_of_list(self, topic: str) -> Payloads:
+        """Payloads of a damaged bag's messages (already read, in log-time order)."""
+        msgs = [m for m in self._fallback or () if m.topic == topic]
+        lengths = np.fromiter((len(m.data) for m in msgs), np.int64, len(msgs))
+        times = np.fromiter((m.log_time_ns for m in msgs), np.int64, len(msgs))
+        typ = msgs[0].type if msgs else next(
+            (self._type_of(c) for c in self._channels.values() if c.topic == topic), "")
+        return Payloads(topic, typ, np.frombuffer(b"".join(m.data for m in msgs), np.uint8),
+                        np.cumsum(lengths) - lengths, lengths, times)
+
     # -- decoding ------------------------------------------------------------------------
     def typestore(self) -> Any:
         """A rosbags typestore holding every type defined by the bag's schemas."""
@@ -297,6 +417,38 @@ class BagReader:
         store = self.typestore()
         for m in self.messages(topics):
             yield m, store.deserialize_cdr(m.data, m.type)
+
+
+def _index_offsets(index: bytes, ci: ChunkIndex, chans: list[int]) -> dict[int, np.ndarray]:
+    """Record offsets (in the decompressed chunk) of ``chans``' messages, from the
+    MessageIndex records that follow the chunk: opcode 0x07, uint64 length, uint16
+    channel, uint32 byte length, then (uint64 log time, uint64 offset) pairs."""
+    start = ci.chunk_start_offset + ci.chunk_length
+    out = {}
+    for cid in chans:
+        at = ci.message_index_offsets[cid] - start
+        op, _length, channel, nbytes = struct.unpack_from("<BQHI", index, at)
+        if op != 0x07 or channel != cid or at + 15 + nbytes > len(index):
+            raise McapError(f"no message index of channel {cid} at byte "
+                            f"{ci.message_index_offsets[cid]}")
+        pairs = np.frombuffer(index, "<u8", count=nbytes // 8, offset=at + 15)
+        out[cid] = pairs[1::2].astype(np.int64)
+    return out
+
+
+def _walk_records(records: bytes, chans: list[int]) -> dict[int, np.ndarray]:
+    """Record offsets of ``chans``' messages in a chunk that has no message indexes."""
+    want = set(chans)
+    out: dict[int, list[int]] = {c: [] for c in chans}
+    pos, n = 0, len(records)
+    while pos + 9 <= n:
+        op, length = struct.unpack_from("<BQ", records, pos)
+        if op == 0x05:
+            cid = struct.unpack_from("<H", records, pos + 9)[0]
+            if cid in want:
+                out[cid].append(pos)
+        pos += 9 + length
+    return {c: np.asarray(v, dtype=np.int64) for c, v in out.items()}
 
 
 def _why(exc: BaseException) -> str:
