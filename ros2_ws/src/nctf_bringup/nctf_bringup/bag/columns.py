@@ -19,14 +19,14 @@ decoder's: bool is "byte != 0", strings are the UTF-8 text before the terminator
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from operator import attrgetter
 from typing import Any
 
 import numpy as np
 
-from .reader import BagError, BagReader, Payloads
+from .reader import BagError, BagReader, Payloads, rows_at
 
 __all__ = ["Columns", "decode", "flat_fields", "read_columns"]
 
@@ -86,14 +86,18 @@ def flat_fields(store: Any, type_name: str) -> list[tuple[str, str]] | None:
     return out
 
 
-def read_columns(bag: BagReader, topics: Sequence[str]) -> dict[str, Columns]:
-    """Columns of every field of each of ``topics`` (chunks decompressed once for all)."""
+def read_columns(bag: BagReader, topics: Sequence[str] | Mapping[str, Sequence[str] | None]
+                 ) -> dict[str, Columns]:
+    """Columns of each topic (chunks decompressed once for all): every field, or, when
+    ``topics`` maps topics to field names, those the type has (``decode``)."""
     store = bag.typestore()
-    return {t: decode(store, p) for t, p in bag.payloads(topics).items()}
+    names = topics if isinstance(topics, Mapping) else dict.fromkeys(topics)
+    return {t: decode(store, p, names[t]) for t, p in bag.payloads(list(names)).items()}
 
 
 def decode(store: Any, p: Payloads, names: Sequence[str] | None = None) -> Columns:
-    """Columns of ``p``'s messages (all fields, or ``names``) by their type in ``store``.
+    """Columns of ``p``'s messages (all fields, or those of ``names`` the type has: a bag
+    of an older definition may lack one) by their type in ``store``.
 
     Messages the vectorised path cannot take (module doc) are decoded one by one.
     """
@@ -107,80 +111,116 @@ def decode(store: Any, p: Payloads, names: Sequence[str] | None = None) -> Colum
         if names is None:
             raise BagError(f"{p.topic}: {p.type} is not flat; name the fields to read")
         return _general(store, p, names, {}, np.arange(len(p)))
-    if names is not None:
-        unknown = set(names) - {n for n, _ in fields}
-        if unknown:
-            raise BagError(f"{p.topic}: {p.type} has no field {sorted(unknown)}")
-    buf, body = p.buffer, p.starts + 4
-    size = p.lengths - 4  # bytes after the encapsulation; offsets count from there
-    ok = size >= 0
-    enc = np.where(ok, p.starts, 0)
-    ok &= (_bytes(buf, enc, 2) == (0, 1)).all(axis=1)  # CDR_LE
-    pos = np.zeros(len(p), np.int64)
-    at: dict[str, tuple[np.ndarray, np.ndarray | None]] = {}
-    for name, typ in fields:
-        if typ == "string":  # uint32 length (with the NUL) aligned to 4, text, NUL
-            pos = (pos + 3) & -4
-            ok &= pos + 4 <= size
-            k = _bytes(buf, np.where(ok, body + pos, 0), 4).view("<u4").ravel()
-            k = np.where(ok, k.astype(np.int64), 1)
-            ok &= (k >= 1) & (pos + 4 + k <= size)
-            ok &= buf[np.where(ok, body + pos + 3 + k, 0)] == 0
-            at[name] = (pos, k)
-            pos = pos + 4 + k
-        else:
-            s = _SIZES[typ]
-            pos = (pos + s - 1) & -s
-            at[name] = (pos, None)
-            pos = pos + s
-    ok &= (pos <= size) & (pos + 3 >= size)  # rosbags allows up to 3 bytes of padding
     types = dict(fields)
-    want = [n for n, _ in fields] if names is None else list(names)
-    good = np.flatnonzero(ok)
-    out: dict[str, np.ndarray] = {}
-    for name in want:
-        off, k = at[name]
-        if k is None:
-            col = np.zeros(len(p), _DTYPES[types[name]])
-            raw = _bytes(buf, body[good] + off[good], _SIZES[types[name]])
-            col[good] = raw[:, 0] != 0 if types[name] == "bool" else \
-                raw.view(_DTYPES[types[name]]).ravel()
-        else:
-            col = np.empty(len(p), object)
-            bad = _strings(buf, body[good] + off[good] + 4, k[good] - 1, col, good)
-            ok[bad] = False
-        out[name] = col
+    want = [n for n, _ in fields] if names is None else [n for n in names if n in types]
+    out: dict[str, np.ndarray] = {
+        n: np.empty(len(p), object) if types[n] == "string" else
+        np.zeros(len(p), _DTYPES[types[n]]) for n in want}
+    ok = np.zeros(len(p), bool)
+    for length in _values(p.lengths):
+        sel = np.flatnonzero(p.lengths == length)
+        rows = rows_at(p.buffer, p.starts[sel], int(length))
+        for these, at in _layouts(rows, fields):
+            block = rows if these.size == rows.shape[0] else rows[these]
+            good = _fill(block, at, types, want, out, sel[these])
+            ok[sel[these[good]]] = True
     rest = np.flatnonzero(~ok)
     return _general(store, p, want, out, rest) if rest.size else \
         Columns(p.topic, p.type, out, p.log_time_ns)
 
 
-def _bytes(buf: np.ndarray, at: np.ndarray, n: int) -> np.ndarray:
-    """(len(at), n) uint8: the n bytes at each offset, one gather."""
-    if at.size == 0 or buf.size < n:
-        return np.zeros((at.size, n), np.uint8)
-    return np.lib.stride_tricks.sliding_window_view(buf, n)[at]
+def _values(a: np.ndarray) -> list[int]:
+    """The distinct values of an int array; one value (the usual case) without a sort."""
+    lo, hi = int(a.min()), int(a.max())
+    return [lo] if lo == hi else np.unique(a).tolist()
 
 
-def _strings(buf: np.ndarray, at: np.ndarray, n: np.ndarray, col: np.ndarray,
-             rows: np.ndarray) -> np.ndarray:
-    """Fill col[rows] with the UTF-8 text of n bytes at ``at``; rows not UTF-8 returned
-    (the general decoder then raises on them as before)."""
-    bad: list[np.ndarray] = []
-    for length in np.unique(n):
-        sel = np.flatnonzero(n == length)
-        if length == 0:
-            col[rows[sel]] = ""
-            continue
-        raw = _bytes(buf, at[sel], int(length)).view(f"V{int(length)}").ravel()
-        uniq, inverse = np.unique(raw, return_inverse=True)
-        for j, u in enumerate(uniq):
-            these = rows[sel[inverse == j]] if uniq.size > 1 else rows[sel]
-            try:
-                col[these] = u.tobytes().decode()
-            except UnicodeDecodeError:
-                bad.append(these)
-    return np.concatenate(bad) if bad else np.zeros(0, np.int64)
+def _u32(rows: np.ndarray, these: np.ndarray, at: int) -> np.ndarray:
+    part = rows[:, at:at + 4] if these.size == rows.shape[0] else rows[these, at:at + 4]
+    return np.ascontiguousarray(part).view("<u4").ravel().astype(np.int64)
+
+
+def _layouts(rows: np.ndarray, fields: list[tuple[str, str]]
+             ) -> list[tuple[np.ndarray, dict[str, tuple[int, int]]]]:
+    """Split messages of one length by the lengths of their strings: (row numbers,
+    {field: (offset in the message, string length with the NUL or 0)}) per layout.
+    Rows whose strings do not fit, or miss their terminator, are in none (general)."""
+    size = rows.shape[1] - 4  # offsets count from the end of the encapsulation
+    if size < 0:
+        return []
+    start = np.flatnonzero((rows[:, 0] == 0) & (rows[:, 1] == 1))  # CDR_LE
+    branches: list[tuple[np.ndarray, int, dict[str, tuple[int, int]]]] = [(start, 0, {})]
+    for name, typ in fields:
+        nxt = []
+        for these, pos, at in branches:
+            if typ != "string":
+                s = _SIZES[typ]
+                pos = (pos + s - 1) & -s
+                nxt.append((these, pos + s, {**at, name: (4 + pos, 0)}))
+                continue
+            pos = (pos + 3) & -4  # uint32 length (with the NUL) aligned to 4, text, NUL
+            if pos + 4 > size or these.size == 0:
+                continue
+            k = _u32(rows, these, 4 + pos)
+            for kk in _values(k):
+                if kk < 1 or pos + 4 + kk > size:
+                    continue
+                sub = these[k == kk]
+                sub = sub[rows[sub, 4 + pos + 4 + kk - 1] == 0]
+                nxt.append((sub, pos + 4 + kk, {**at, name: (4 + pos + 4, kk)}))
+        branches = nxt
+    # the general decoder allows up to 3 bytes of padding after the last field
+    return [(these, at) for these, pos, at in branches
+            if these.size and pos <= size <= pos + 3]
+
+
+def _fill(block: np.ndarray, at: dict[str, tuple[int, int]], types: dict[str, str],
+          want: list[str], out: dict[str, np.ndarray], dest: np.ndarray) -> np.ndarray:
+    """Decode the fields ``want`` of the rows of ``block`` (one layout) into out[...][dest];
+    returns the rows decoded (a string that is not UTF-8 leaves its row to the general
+    decoder, which raises as before)."""
+    good = np.ones(block.shape[0], bool)
+    plain = [n for n in want if types[n] != "string"]
+    view = block.view(np.dtype({
+        "names": plain, "offsets": [at[n][0] for n in plain], "itemsize": block.shape[1],
+        "formats": ["u1" if types[n] == "bool" else _DTYPES[types[n]] for n in plain],
+    })).ravel() if plain else None
+    span = dest.size and dest[-1] - dest[0] + 1 == dest.size  # dest is a range
+    to = slice(int(dest[0]), int(dest[-1]) + 1) if span else dest
+    for name in want:
+        off, k = at[name]
+        if types[name] != "string":
+            out[name][to] = view[name] != 0 if types[name] == "bool" else view[name]
+        elif k == 1:
+            out[name][to] = ""
+        else:
+            for text, where in _distinct(block[:, off:off + k - 1]):
+                try:
+                    out[name][dest[where]] = text.decode()
+                except UnicodeDecodeError:
+                    good[where] = False
+    return np.flatnonzero(good)
+
+
+def _distinct(raw: np.ndarray, peel: int = 32) -> list[tuple[bytes, np.ndarray]]:
+    """(value, row numbers) of each distinct row of ``raw``. A field such as mode or
+    fault takes a handful of values: peeling them off one comparison at a time is much
+    faster than sorting; np.unique takes whatever is left after ``peel`` values."""
+    out = []
+    left = np.arange(raw.shape[0])
+    while left.size and len(out) < peel:
+        first = raw[left[0]]
+        same = (raw[left] == first).all(axis=1)
+        out.append((first.tobytes(), left[same]))
+        left = left[~same]
+    if left.size:
+        uniq, inverse = np.unique(np.ascontiguousarray(raw[left]).view(f"V{raw.shape[1]}")
+                                  .ravel(), return_inverse=True)
+        inverse = inverse.ravel()
+        groups = np.split(left[np.argsort(inverse, kind="stable")],
+                          np.cumsum(np.bincount(inverse, minlength=uniq.size))[:-1])
+        out += [(u.tobytes(), g) for u, g in zip(uniq, groups, strict=True)]
+    return out
 
 
 def _general(store: Any, p: Payloads, names: Sequence[str], out: dict[str, np.ndarray],

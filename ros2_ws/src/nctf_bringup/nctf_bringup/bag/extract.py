@@ -169,7 +169,14 @@ def load_samples(bag: BagReader) -> Samples:
     """Decode the stage state, controller state, command and timing streams once, all
     messages of a topic at once (bag.columns)."""
     bag.require([STATE_TOPIC])
-    cols = read_columns(bag, [STATE_TOPIC, CONTROLLER_TOPIC, COMMAND_TOPIC, TIMING_TOPIC])
+    stamp = ["header.stamp.sec", "header.stamp.nanosec"]
+    cols = read_columns(bag, {
+        STATE_TOPIC: ["sample_index", "position_m", "current_a", "amplifier_saturated",
+                      "fault", *stamp],
+        CONTROLLER_TOPIC: ["sample_index", "reference_m", "error_m", "error_rate_m_s",
+                           "nct_rate_m_s", "integrator_frozen"],
+        COMMAND_TOPIC: ["sample_index", "current_a"],
+        TIMING_TOPIC: ["late_commands", "missing_commands", *stamp]})
     s, c, k, t = (cols[x] for x in (STATE_TOPIC, CONTROLLER_TOPIC, COMMAND_TOPIC,
                                     TIMING_TOPIC))
     si, sx, sc, ssat, sf, st = _sorted_unique(
@@ -182,9 +189,8 @@ def load_samples(bag: BagReader) -> Samples:
         _column(c, "nct_rate_m_s", float), _column(c, "integrator_frozen", bool))
     ki, ku = _sorted_unique(_column(k, "sample_index", np.int64),
                             _column(k, "current_a", float))
-    timing = sorted(zip(t.stamp_ns().tolist(), _column(t, "late_commands", np.int64).tolist(),
-                        _column(t, "missing_commands", np.int64).tolist(), strict=True)
-                    ) if len(t) else []
+    timing = sorted(zip(t.stamp_ns().tolist(), t["late_commands"].tolist(),
+                        t["missing_commands"].tolist(), strict=True)) if len(t) else []
     return Samples(si, sx, sc, ssat, sf.tolist(), st, ci, cr, ce, cde, cn, cfz,
                    ki, ku, timing)
 

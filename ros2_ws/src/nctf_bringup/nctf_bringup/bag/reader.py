@@ -30,7 +30,7 @@ from mcap.stream_reader import StreamReader, get_chunk_data_stream
 from .metadata import METADATA_FILE, MetadataError, read_metadata
 
 __all__ = ["BagError", "BagReader", "MissingTopicError", "Payloads", "RawMessage",
-           "TopicSummary"]
+           "TopicSummary", "rows_at"]
 
 
 class BagError(RuntimeError):
@@ -360,7 +360,7 @@ class BagReader:
         if buf.size < 31:
             ok[:] = False
         else:
-            view = np.lib.stride_tricks.sliding_window_view(buf, 31)[head]
+            view = rows_at(buf, head, 31)
             length = view[:, 1:9].copy().view("<u8").ravel().astype(np.int64)
             channel = view[:, 9:11].copy().view("<u2").ravel()
             log_time = view[:, 15:23].copy().view("<u8").ravel().astype(np.int64)
@@ -417,6 +417,33 @@ class BagReader:
         store = self.typestore()
         for m in self.messages(topics):
             yield m, store.deserialize_cdr(m.data, m.type)
+
+
+def rows_at(buf: np.ndarray, starts: np.ndarray, length: int) -> np.ndarray:
+    """(n, length) uint8: the message at each start, copied into one dense block.
+
+    Messages a writer put at a constant distance from each other (the usual case: the
+    per-sample topics take turns in a chunk) are copied as one strided view per such run,
+    several times faster than a gather; the rest are gathered at once.
+    """
+    n = starts.size
+    out = np.empty((n, length), np.uint8)
+    if n == 0 or length == 0:
+        return out
+    d = np.diff(starts)
+    head = np.ones(n, bool)  # head[t]: message t starts a run
+    head[1:] = d < length
+    head[2:] |= d[1:] != d[:-1]
+    heads = np.flatnonzero(head)
+    sizes = np.diff(np.append(heads, n))
+    runs = sizes >= 8
+    short = np.repeat(~runs, sizes)
+    if short.any():
+        out[short] = np.lib.stride_tricks.sliding_window_view(buf, length)[starts[short]]
+    for a, m in zip(heads[runs].tolist(), sizes[runs].tolist(), strict=True):
+        out[a:a + m] = np.ndarray((m, length), np.uint8, buf, int(starts[a]),
+                                  (int(starts[a + 1] - starts[a]), 1))
+    return out
 
 
 def _index_offsets(index: bytes, ci: ChunkIndex, chans: list[int]) -> dict[int, np.ndarray]:
