@@ -88,22 +88,25 @@ def list_experiments(bag: BagReader) -> list[Experiment]:
     """Marked experiments in start order; a start without a stop has stop_ns None."""
     bag.require([MARKER_TOPIC])
     runs: dict[str, Experiment] = {}
-    for _raw, m in bag.decoded([MARKER_TOPIC]):
-        stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-        if m.phase == "start":
-            if m.run_id in runs:
+    cols = read_columns(bag, {MARKER_TOPIC: None})[MARKER_TOPIC]
+    stamps = cols.stamp_ns().tolist()
+    names = ("experiment", "run_id", "phase", "parameters_yaml", "result_yaml", "success")
+    for stamp, *fields in zip(stamps, *(cols[n].tolist() for n in names), strict=True):
+        experiment, run_id, phase, parameters_yaml, result_yaml, success = fields
+        if phase == "start":
+            if run_id in runs:
                 continue  # a transient_local marker seen twice (re-subscription)
-            params = _yaml_map(m.parameters_yaml, f"parameters_yaml of run {m.run_id}")
-            runs[m.run_id] = Experiment(m.experiment, m.run_id, params, stamp)
-        elif m.phase == "stop":
-            exp = runs.get(m.run_id)
+            params = _yaml_map(parameters_yaml, f"parameters_yaml of run {run_id}")
+            runs[run_id] = Experiment(experiment, run_id, params, stamp)
+        elif phase == "stop":
+            exp = runs.get(run_id)
             if exp is None:
-                exp = runs[m.run_id] = Experiment(m.experiment, m.run_id, {}, stamp)
-                bag.problems.append(f"stop marker of run {m.run_id} ({m.experiment}) has "
+                exp = runs[run_id] = Experiment(experiment, run_id, {}, stamp)
+                bag.problems.append(f"stop marker of run {run_id} ({experiment}) has "
                                     "no start marker in the bag")
             exp.stop_ns = stamp
-            exp.result = _yaml_map(m.result_yaml, f"result_yaml of run {m.run_id}")
-            exp.success = bool(m.success)
+            exp.result = _yaml_map(result_yaml, f"result_yaml of run {run_id}")
+            exp.success = bool(success)
     out = sorted(runs.values(), key=lambda e: e.start_ns)
     groups = [e for e in out if not e.is_run]
     for e in out:
