@@ -13,7 +13,8 @@ project's writer (BagWriter, the simulator's hand-packed CDR): 425 000 samples o
 /stage/state, /stage/truth, /stage/current_command and /controller/state (1.7 M
 messages), TimingStats, and marked step, gain and stability runs whose live results are
 the tuner's functions on the written samples. The last line is the result:
-`bench_bag_read: N messages, table X.X s, figures Y.Y s`.
+`bench_bag_read: N messages, table X.X s, figures Y.Y s` (wall clock; the lines
+before it give the CPU seconds too, the steadier number on a shared machine).
 """
 
 from __future__ import annotations
@@ -119,13 +120,13 @@ def synthetic_bag(folder: Path) -> Path:
     return folder
 
 
-def time_table(bag: Path) -> tuple[float, str]:
-    """Seconds for the table from the bag, and what was timed."""
+def time_table(bag: Path) -> tuple[float, float, str]:
+    """Wall and CPU seconds for the table from the bag, and what was timed."""
     from nctf_bringup.bag.extract import experiment_table, list_experiments
     from nctf_bringup.bag.reader import BagReader
 
     tuning = any(e.experiment == "run_full_tuning" for e in list_experiments(BagReader(bag)))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     if tuning:
         from nctf_bringup.paper_report import summary_from_bag
 
@@ -137,16 +138,24 @@ def time_table(bag: Path) -> tuple[float, str]:
         if bad:
             raise SystemExit(f"runs not equal to their live result: {bad[:5]}")
         what = f"experiment_table ({len(rows)} runs, all equal to live)"
-    return time.perf_counter() - t0, what
+    return time.perf_counter() - t0, time.process_time() - c0, what
 
 
-def time_figures(bag: Path, out: Path) -> float:
-    t0 = time.perf_counter()
+def _children_cpu() -> float:
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def time_figures(bag: Path, out: Path) -> tuple[float, float]:
+    """Wall and CPU seconds of scripts/bag_figures.py BAG."""
+    t0, c0 = time.perf_counter(), _children_cpu()
     p = subprocess.run([sys.executable, str(REPO / "scripts/bag_figures.py"), str(bag),
                         "--out", str(out)], capture_output=True, text=True, timeout=1800)
     if p.returncode != 0:
         raise SystemExit(f"bag_figures failed:\n{p.stdout[-2000:]}\n{p.stderr[-2000:]}")
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, _children_cpu() - c0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -165,10 +174,11 @@ def main(argv: list[str] | None = None) -> int:
         from nctf_bringup.bag.reader import BagReader
 
         n = sum(t.message_count for t in BagReader(bag).topics.values())
-        table, what = time_table(bag)
-        print(f"table: {what}: {table:.1f} s", flush=True)
-        figures = time_figures(bag, Path(tmp) / "figures")
-        print(f"figures: scripts/bag_figures.py: {figures:.1f} s", flush=True)
+        table, table_cpu, what = time_table(bag)
+        print(f"table: {what}: {table:.1f} s ({table_cpu:.1f} s CPU)", flush=True)
+        figures, figures_cpu = time_figures(bag, Path(tmp) / "figures")
+        print(f"figures: scripts/bag_figures.py: {figures:.1f} s ({figures_cpu:.1f} s CPU)",
+              flush=True)
     print(f"bench_bag_read: {n} messages, table {table:.1f} s, figures {figures:.1f} s")
     return 0
 
