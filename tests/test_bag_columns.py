@@ -31,6 +31,7 @@ TYPES = {
     "/stage/current_command": "nctf_msgs/msg/CurrentCommand",
     "/controller/state": "nctf_msgs/msg/ControllerState",
     "/stage/timing": "nctf_msgs/msg/TimingStats",
+    "/experiment_markers": "nctf_msgs/msg/ExperimentMarker",
 }
 FRAMES = ["", "", "", "base_link", "ü", "laser_frame_x"]
 STRINGS = ["", "", "end_stop_low", "end_stop_high", "numerical", "ü" * 3, "warm"]
@@ -46,6 +47,7 @@ def _message(rng: random.Random, topic: str, k: int):
     from nctf_msgs.msg import (
         ControllerState,
         CurrentCommand,
+        ExperimentMarker,
         StageState,
         StageTruth,
         TimingStats,
@@ -69,6 +71,13 @@ def _message(rng: random.Random, topic: str, k: int):
         m = ControllerState(sample_index=k, mode=rng.choice(MODES),
                             integrator_frozen=rng.random() < 0.5,
                             **{n: _f(rng) for n in names})
+    elif topic == "/experiment_markers":  # many distinct strings of many lengths
+        m = ExperimentMarker(experiment=rng.choice(["step", "open_loop", "ü"]),
+                             run_id=f"run-{rng.randrange(10**rng.randrange(1, 9))}",
+                             phase=rng.choice(["start", "stop"]),
+                             parameters_yaml=f"start_index: {k}\nn_samples: {k % 977}\n",
+                             result_yaml=rng.choice(["", "x: 1.5\n", f"k: {k}\n"]),
+                             success=rng.random() < 0.5)
     else:
         m = TimingStats(time_mode=rng.choice(["lockstep", "realtime"]), samples=k,
                         late_commands=rng.randrange(2**64), missing_commands=k % 3,
@@ -93,7 +102,7 @@ def variants_bag(tmp_path_factory):
         ids = {t: w.add_topic(t, typ) for t, typ in TYPES.items()}
         for k in range(1500):
             for topic, typ in TYPES.items():
-                if topic == "/stage/timing" and k % 10:
+                if topic in ("/stage/timing", "/experiment_markers") and k % 10:
                     continue
                 data = serialize_message(_message(rng, topic, 10_000 + k))
                 if (k + len(topic)) % 9 == 0:
