@@ -35,6 +35,7 @@ from nctf_bringup.bag.extract import (  # noqa: E402
     ExtractError,
     list_experiments,
     load_samples,
+    read_markers_and_samples,
     run_metrics,
     run_trace,
 )
@@ -148,8 +149,9 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     try:
         bag = BagReader(args.bag)
-        exps = [e for e in list_experiments(bag) if e.is_run]
-        samples = load_samples(bag)
+        cols = read_markers_and_samples(bag)
+        exps = [e for e in list_experiments(bag, cols) if e.is_run]
+        samples = load_samples(bag, cols)
     except BagError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -26,7 +26,8 @@ from .reader import BagError, BagReader
 __all__ = [
     "CONTROLLER_TOPIC", "COMMAND_TOPIC", "MARKER_TOPIC", "STATE_TOPIC", "TIMING_TOPIC",
     "Experiment", "ExtractError", "RunTrace", "Samples", "comparable", "compare_live",
-    "list_experiments", "load_samples", "run_metrics", "run_trace",
+    "SAMPLE_FIELDS", "list_experiments", "load_samples", "read_markers_and_samples",
+    "run_metrics", "run_trace",
 ]
 
 STATE_TOPIC = "/stage/state"
@@ -84,14 +85,36 @@ def _yaml_map(text: str, what: str) -> dict[str, Any]:
     return val
 
 
-def list_experiments(bag: BagReader) -> list[Experiment]:
-    """Marked experiments in start order; a start without a stop has stop_ns None."""
+_STAMP = ["header.stamp.sec", "header.stamp.nanosec"]
+SAMPLE_FIELDS: dict[str, list[str]] = {
+    STATE_TOPIC: ["sample_index", "position_m", "current_a", "amplifier_saturated", "fault",
+                  *_STAMP],
+    CONTROLLER_TOPIC: ["sample_index", "reference_m", "error_m", "error_rate_m_s",
+                       "nct_rate_m_s", "integrator_frozen"],
+    COMMAND_TOPIC: ["sample_index", "current_a"],
+    TIMING_TOPIC: ["late_commands", "missing_commands", *_STAMP],
+}
+"""The fields load_samples uses, per topic (bag.columns.read_columns)."""
+
+
+def read_markers_and_samples(bag: BagReader) -> dict[str, Columns]:
+    """The markers and the SAMPLE_FIELDS in one pass over the bag: the markers are spread
+    over its chunks, so reading them apart would decompress most chunks twice. Pass the
+    result to list_experiments and load_samples."""
+    bag.require([MARKER_TOPIC])
+    return read_columns(bag, {MARKER_TOPIC: None, **SAMPLE_FIELDS})
+
+
+def list_experiments(bag: BagReader, cols: Mapping[str, Columns] | None = None
+                     ) -> list[Experiment]:
+    """Marked experiments in start order; a start without a stop has stop_ns None.
+    ``cols``: from read_markers_and_samples (else the markers are read here)."""
     bag.require([MARKER_TOPIC])
     runs: dict[str, Experiment] = {}
-    cols = read_columns(bag, {MARKER_TOPIC: None})[MARKER_TOPIC]
-    stamps = cols.stamp_ns().tolist()
+    markers = (cols or read_columns(bag, {MARKER_TOPIC: None}))[MARKER_TOPIC]
+    stamps = markers.stamp_ns().tolist()
     names = ("experiment", "run_id", "phase", "parameters_yaml", "result_yaml", "success")
-    for stamp, *fields in zip(stamps, *(cols[n].tolist() for n in names), strict=True):
+    for stamp, *fields in zip(stamps, *(markers[n].tolist() for n in names), strict=True):
         experiment, run_id, phase, parameters_yaml, result_yaml, success = fields
         if phase == "start":
             if run_id in runs:
@@ -168,18 +191,13 @@ def _column(cols: Columns, name: str, dtype: Any, default: Any = 0) -> np.ndarra
     return np.full(len(cols), default, dtype=dtype)
 
 
-def load_samples(bag: BagReader) -> Samples:
+def load_samples(bag: BagReader, cols: Mapping[str, Columns] | None = None) -> Samples:
     """Decode the stage state, controller state, command and timing streams once, all
-    messages of a topic at once (bag.columns)."""
+    messages of a topic at once (bag.columns). ``cols``: from read_markers_and_samples
+    (else the streams are read here)."""
     bag.require([STATE_TOPIC])
-    stamp = ["header.stamp.sec", "header.stamp.nanosec"]
-    cols = read_columns(bag, {
-        STATE_TOPIC: ["sample_index", "position_m", "current_a", "amplifier_saturated",
-                      "fault", *stamp],
-        CONTROLLER_TOPIC: ["sample_index", "reference_m", "error_m", "error_rate_m_s",
-                           "nct_rate_m_s", "integrator_frozen"],
-        COMMAND_TOPIC: ["sample_index", "current_a"],
-        TIMING_TOPIC: ["late_commands", "missing_commands", *stamp]})
+    if cols is None:
+        cols = read_columns(bag, SAMPLE_FIELDS)
     s, c, k, t = (cols[x] for x in (STATE_TOPIC, CONTROLLER_TOPIC, COMMAND_TOPIC,
                                     TIMING_TOPIC))
     si, sx, sc, ssat, sf, st = _sorted_unique(
@@ -376,7 +394,8 @@ def experiment_table(bag: BagReader, kinds: Iterable[str] | None = None
                      ) -> list[dict[str, Any]]:
     """One row per marked experiment: identity, parameters, bag metrics, live result,
     mismatches, or the error that kept it from being analysed."""
-    exps = list_experiments(bag)
+    cols = read_markers_and_samples(bag)
+    exps = list_experiments(bag, cols)
     want = None if kinds is None else set(kinds)
     samples: Samples | None = None
     rows = []
@@ -393,7 +412,7 @@ def experiment_table(bag: BagReader, kinds: Iterable[str] | None = None
         if e.is_run:
             try:
                 if samples is None:
-                    samples = load_samples(bag)
+                    samples = load_samples(bag, cols)
                 trace = run_trace(samples, e)
                 row.update(run_summary(samples, e, trace))
                 row["mismatch"] = compare_live(row["metrics"], e.result)
