@@ -347,3 +347,27 @@ def test_load_samples_equals_the_message_by_message_decoding(which, variants_bag
     for name in ("position_m", "current_a", "reference_m", "command_a"):
         assert getattr(s, name).dtype == np.float64
     assert s.saturated.dtype == bool and s.frozen.dtype == bool
+
+
+def test_a_topic_on_two_channels_gives_the_messages_of_both_in_time_order(tmp_path):
+    from mcap.writer import IndexType, Writer
+    from nctf_bringup.bag import schemas
+    from nctf_common.cdr import current_command
+
+    path = tmp_path / "two.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh, chunk_size=4 * 1024, index_types=IndexType.ALL)
+        w.start(profile="ros2", library="test")
+        typ = "nctf_msgs/msg/CurrentCommand"
+        sid = w.register_schema(typ, "ros2msg", schemas.message_definition(typ).encode())
+        a = w.register_channel(COMMAND_TOPIC, "cdr", sid)
+        b = w.register_channel(COMMAND_TOPIC, "cdr", sid, {"offered_qos_profiles": "x"})
+        for k in range(3000):
+            t = (k // 2) * 200_000  # pairs of equal log time: ties in file order
+            w.add_message(a if k % 3 else b, t, current_command(0, t, k, 0.5 * k), t, k)
+        w.finish()
+    bag = BagReader(path)
+    p = bag.payloads([COMMAND_TOPIC])[COMMAND_TOPIC]
+    assert [p.data(i) for i in range(len(p))] == \
+        [m.data for m in bag.messages([COMMAND_TOPIC])]
+    assert len(p) == 3000

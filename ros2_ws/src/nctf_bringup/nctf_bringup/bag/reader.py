@@ -344,17 +344,23 @@ class BagReader:
                 pieces.append(records)
                 base += len(records)
         buf = np.frombuffer(b"".join(pieces), np.uint8)
-        out = {t: Payloads(t, "", buf, *(np.zeros(0, np.int64),) * 3) for t in topics}
-        for cid, topic in want.items():
-            rec = np.concatenate(found[cid]) if found[cid] else np.zeros(0, np.int64)
-            end = np.concatenate(ends[cid]) if ends[cid] else np.zeros(0, np.int64)
-            out[topic] = self._payloads_of_records(topic, cid, buf, rec, end)
+        out = {}
+        for topic in topics:  # a topic may have several channels (one per publisher QoS)
+            cids = [c for c, t in want.items() if t == topic]
+            rec = np.concatenate([np.zeros(0, np.int64)] + [r for c in cids for r in found[c]])
+            end = np.concatenate([np.zeros(0, np.int64)] + [e for c in cids for e in ends[c]])
+            cid = np.concatenate([np.zeros(0, np.int64)] + [
+                np.full(r.size, c, np.int64) for c in cids for r in found[c]])
+            typ = self._type_of(self._channels[cids[0]]) if cids else ""
+            out[topic] = self._payloads_of_records(topic, typ, cid, buf, rec, end)
         return out
 
-    def _payloads_of_records(self, topic: str, cid: int, buf: np.ndarray, rec: np.ndarray,
-                             end: np.ndarray) -> Payloads:
+    def _payloads_of_records(self, topic: str, typ: str, cid: np.ndarray, buf: np.ndarray,
+                             rec: np.ndarray, end: np.ndarray) -> Payloads:
         """Payloads of the Message records at ``rec`` (their chunk ending at ``end``),
         checked to be Message records of channel ``cid`` inside their chunk."""
+        if rec.size == 0:
+            return Payloads(topic, typ, buf, *(np.zeros(0, np.int64),) * 3)
         ok = rec + 31 <= end  # opcode, length, channel, sequence, log and publish time
         head = np.where(ok, rec, 0)
         if buf.size < 31:
@@ -371,12 +377,9 @@ class BagReader:
             raise BagError(f"{self.mcap_path}: corrupt chunk while reading (the message "
                            f"index of {topic} points at no message record of it, at byte "
                            f"{bad} of the decompressed chunks)")
-        if rec.size == 0:
-            return Payloads(topic, self._type_of(self._channels[cid]), buf,
-                            *(np.zeros(0, np.int64),) * 3)
         order = np.lexsort((rec, log_time))
-        return Payloads(topic, self._type_of(self._channels[cid]), buf, rec[order] + 31,
-                        length[order] - 22, log_time[order])
+        return Payloads(topic, typ, buf, rec[order] + 31, length[order] - 22,
+                        log_time[order])
 
     def _payloads_of_list(self, topic: str) -> Payloads:
         """Payloads of a damaged bag's messages (already read, in log-time order)."""
