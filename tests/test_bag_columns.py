@@ -371,3 +371,24 @@ def test_a_topic_on_two_channels_gives_the_messages_of_both_in_time_order(tmp_pa
     assert [p.data(i) for i in range(len(p))] == \
         [m.data for m in bag.messages([COMMAND_TOPIC])]
     assert len(p) == 3000
+
+
+def test_a_corrupt_chunk_under_an_intact_summary_is_a_bag_error_naming_it(tmp_path):
+    from nctf_bringup.bag.extract import experiment_table
+    from nctf_bringup.bag.reader import BagError
+    from test_bag_errors import _middle_chunk_with
+
+    folder = tmp_path / "sound"
+    closed, _written = write_step_bag(folder, n=4000, chunk_size=32 * 1024)
+    chunk = _middle_chunk_with(closed.mcap_path, STATE_TOPIC)
+    data = bytearray(closed.mcap_path.read_bytes())
+    header = 1 + 8 + 8 + 8 + 8 + 4 + 4 + len(chunk.compression) + 8
+    mid = chunk.chunk_start_offset + header + chunk.compressed_size // 2
+    data[mid:mid + 64] = bytes(b ^ 0xFF for b in data[mid:mid + 64])
+    closed.mcap_path.write_bytes(bytes(data))  # summary intact: the seeking path
+    bag = BagReader(folder)
+    with pytest.raises(BagError, match=rf"sound_0.mcap: corrupt chunk at byte "
+                                       rf"{chunk.chunk_start_offset} while reading"):
+        load_samples(bag)
+    rows = experiment_table(bag)  # the markers alone still read: the run says why not
+    assert "corrupt chunk at byte" in rows[0]["error"] and rows[0]["live"] is not None

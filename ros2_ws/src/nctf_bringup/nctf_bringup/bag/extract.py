@@ -21,7 +21,7 @@ import numpy as np
 import yaml
 
 from .columns import Columns, read_columns
-from .reader import BagError, BagReader
+from .reader import BagError, BagReader, MissingTopicError
 
 __all__ = [
     "CONTROLLER_TOPIC", "COMMAND_TOPIC", "MARKER_TOPIC", "STATE_TOPIC", "TIMING_TOPIC",
@@ -394,7 +394,14 @@ def experiment_table(bag: BagReader, kinds: Iterable[str] | None = None
                      ) -> list[dict[str, Any]]:
     """One row per marked experiment: identity, parameters, bag metrics, live result,
     mismatches, or the error that kept it from being analysed."""
-    cols = read_markers_and_samples(bag)
+    cols: dict[str, Columns] | None = None
+    unreadable: BagError | None = None
+    try:
+        cols = read_markers_and_samples(bag)
+    except MissingTopicError:
+        raise
+    except BagError as exc:  # e.g. a corrupt chunk: the markers alone may still read
+        unreadable = exc
     exps = list_experiments(bag, cols)
     want = None if kinds is None else set(kinds)
     samples: Samples | None = None
@@ -411,6 +418,8 @@ def experiment_table(bag: BagReader, kinds: Iterable[str] | None = None
         }
         if e.is_run:
             try:
+                if unreadable is not None:
+                    raise unreadable
                 if samples is None:
                     samples = load_samples(bag, cols)
                 trace = run_trace(samples, e)
