@@ -20,12 +20,14 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .reader import BagError, BagReader
+from .columns import Columns, read_columns
+from .reader import BagError, BagReader, MissingTopicError
 
 __all__ = [
     "CONTROLLER_TOPIC", "COMMAND_TOPIC", "MARKER_TOPIC", "STATE_TOPIC", "TIMING_TOPIC",
     "Experiment", "ExtractError", "RunTrace", "Samples", "comparable", "compare_live",
-    "list_experiments", "load_samples", "run_metrics", "run_trace",
+    "SAMPLE_FIELDS", "list_experiments", "load_samples", "read_markers_and_samples",
+    "run_metrics", "run_trace",
 ]
 
 STATE_TOPIC = "/stage/state"
@@ -83,26 +85,51 @@ def _yaml_map(text: str, what: str) -> dict[str, Any]:
     return val
 
 
-def list_experiments(bag: BagReader) -> list[Experiment]:
-    """Marked experiments in start order; a start without a stop has stop_ns None."""
+_STAMP = ["header.stamp.sec", "header.stamp.nanosec"]
+SAMPLE_FIELDS: dict[str, list[str]] = {
+    STATE_TOPIC: ["sample_index", "position_m", "current_a", "amplifier_saturated", "fault",
+                  *_STAMP],
+    CONTROLLER_TOPIC: ["sample_index", "reference_m", "error_m", "error_rate_m_s",
+                       "nct_rate_m_s", "integrator_frozen"],
+    COMMAND_TOPIC: ["sample_index", "current_a"],
+    TIMING_TOPIC: ["late_commands", "missing_commands", *_STAMP],
+}
+"""The fields load_samples uses, per topic (bag.columns.read_columns)."""
+
+
+def read_markers_and_samples(bag: BagReader) -> dict[str, Columns]:
+    """The markers and the SAMPLE_FIELDS in one pass over the bag: the markers are spread
+    over its chunks, so reading them apart would decompress most chunks twice. Pass the
+    result to list_experiments and load_samples."""
+    bag.require([MARKER_TOPIC])
+    return read_columns(bag, {MARKER_TOPIC: None, **SAMPLE_FIELDS})
+
+
+def list_experiments(bag: BagReader, cols: Mapping[str, Columns] | None = None
+                     ) -> list[Experiment]:
+    """Marked experiments in start order; a start without a stop has stop_ns None.
+    ``cols``: from read_markers_and_samples (else the markers are read here)."""
     bag.require([MARKER_TOPIC])
     runs: dict[str, Experiment] = {}
-    for _raw, m in bag.decoded([MARKER_TOPIC]):
-        stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-        if m.phase == "start":
-            if m.run_id in runs:
+    markers = (cols or read_columns(bag, {MARKER_TOPIC: None}))[MARKER_TOPIC]
+    stamps = markers.stamp_ns().tolist()
+    names = ("experiment", "run_id", "phase", "parameters_yaml", "result_yaml", "success")
+    for stamp, *fields in zip(stamps, *(markers[n].tolist() for n in names), strict=True):
+        experiment, run_id, phase, parameters_yaml, result_yaml, success = fields
+        if phase == "start":
+            if run_id in runs:
                 continue  # a transient_local marker seen twice (re-subscription)
-            params = _yaml_map(m.parameters_yaml, f"parameters_yaml of run {m.run_id}")
-            runs[m.run_id] = Experiment(m.experiment, m.run_id, params, stamp)
-        elif m.phase == "stop":
-            exp = runs.get(m.run_id)
+            params = _yaml_map(parameters_yaml, f"parameters_yaml of run {run_id}")
+            runs[run_id] = Experiment(experiment, run_id, params, stamp)
+        elif phase == "stop":
+            exp = runs.get(run_id)
             if exp is None:
-                exp = runs[m.run_id] = Experiment(m.experiment, m.run_id, {}, stamp)
-                bag.problems.append(f"stop marker of run {m.run_id} ({m.experiment}) has "
+                exp = runs[run_id] = Experiment(experiment, run_id, {}, stamp)
+                bag.problems.append(f"stop marker of run {run_id} ({experiment}) has "
                                     "no start marker in the bag")
             exp.stop_ns = stamp
-            exp.result = _yaml_map(m.result_yaml, f"result_yaml of run {m.run_id}")
-            exp.success = bool(m.success)
+            exp.result = _yaml_map(result_yaml, f"result_yaml of run {run_id}")
+            exp.success = bool(success)
     out = sorted(runs.values(), key=lambda e: e.start_ns)
     groups = [e for e in out if not e.is_run]
     for e in out:
@@ -147,53 +174,46 @@ class Samples:
         return float(np.median(d_ns)) / 1e9
 
 
-def _sorted_unique(index: list[int], *cols: list[Any]) -> tuple[np.ndarray, ...]:
-    idx = np.asarray(index, dtype=np.int64)
+def _sorted_unique(index: np.ndarray, *cols: np.ndarray) -> tuple[np.ndarray, ...]:
+    idx = index.astype(np.int64)
     order = np.argsort(idx, kind="stable")
     idx = idx[order]
     keep = np.ones(idx.size, dtype=bool)
     keep[1:] = idx[1:] != idx[:-1]  # a duplicate sample keeps its first copy
     sel = order[keep]
-    return (idx[keep], *(np.asarray(c, dtype=object if isinstance(c[0], str) else None)[sel]
-                         if c else np.asarray(c) for c in cols))
+    return (idx[keep], *(c[sel] for c in cols))
 
 
-def load_samples(bag: BagReader) -> Samples:
-    """Decode the stage state, controller state, command and timing streams once."""
+def _column(cols: Columns, name: str, dtype: Any, default: Any = 0) -> np.ndarray:
+    """A field as ``dtype``; ``default`` for a bag whose definition lacks it."""
+    if name in cols:
+        return cols[name].astype(dtype)
+    return np.full(len(cols), default, dtype=dtype)
+
+
+def load_samples(bag: BagReader, cols: Mapping[str, Columns] | None = None) -> Samples:
+    """Decode the stage state, controller state, command and timing streams once, all
+    messages of a topic at once (bag.columns). ``cols``: from read_markers_and_samples
+    (else the streams are read here)."""
     bag.require([STATE_TOPIC])
-    s_i, s_x, s_c, s_sat, s_f, s_t = [], [], [], [], [], []
-    c_i, c_r, c_e, c_de, c_n, c_fz = [], [], [], [], [], []
-    k_i, k_u = [], []
-    timing: list[tuple[int, int, int]] = []
-    topics = [STATE_TOPIC, CONTROLLER_TOPIC, COMMAND_TOPIC, TIMING_TOPIC]
-    for raw, m in bag.decoded(topics):
-        if raw.topic == STATE_TOPIC:
-            s_i.append(m.sample_index)
-            s_x.append(m.position_m)
-            s_c.append(m.current_a)
-            s_sat.append(m.amplifier_saturated)
-            s_f.append(getattr(m, "fault", ""))
-            s_t.append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)
-        elif raw.topic == CONTROLLER_TOPIC:
-            c_i.append(m.sample_index)
-            c_r.append(m.reference_m)
-            c_e.append(m.error_m)
-            c_de.append(m.error_rate_m_s)
-            c_n.append(m.nct_rate_m_s)
-            c_fz.append(m.integrator_frozen)
-        elif raw.topic == COMMAND_TOPIC:
-            k_i.append(m.sample_index)
-            k_u.append(m.current_a)
-        else:
-            timing.append((m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec,
-                           int(m.late_commands), int(m.missing_commands)))
-    si, sx, sc, ssat, sf, st = _sorted_unique(s_i, s_x, s_c, s_sat, s_f, s_t)
-    ci, cr, ce, cde, cn, cfz = _sorted_unique(c_i, c_r, c_e, c_de, c_n, c_fz)
-    ki, ku = _sorted_unique(k_i, k_u)
-    return Samples(si, sx.astype(float), sc.astype(float), ssat.astype(bool), list(sf),
-                   st.astype(np.int64), ci, cr.astype(float), ce.astype(float),
-                   cde.astype(float), cn.astype(float), cfz.astype(bool), ki,
-                   ku.astype(float), sorted(timing))
+    if cols is None:
+        cols = read_columns(bag, SAMPLE_FIELDS)
+    s, c, k, t = (cols[x] for x in (STATE_TOPIC, CONTROLLER_TOPIC, COMMAND_TOPIC,
+                                    TIMING_TOPIC))
+    si, sx, sc, ssat, sf, st = _sorted_unique(
+        _column(s, "sample_index", np.int64), _column(s, "position_m", float),
+        _column(s, "current_a", float), _column(s, "amplifier_saturated", bool),
+        _column(s, "fault", object, ""), s.stamp_ns() if len(s) else np.zeros(0, np.int64))
+    ci, cr, ce, cde, cn, cfz = _sorted_unique(
+        _column(c, "sample_index", np.int64), _column(c, "reference_m", float),
+        _column(c, "error_m", float), _column(c, "error_rate_m_s", float),
+        _column(c, "nct_rate_m_s", float), _column(c, "integrator_frozen", bool))
+    ki, ku = _sorted_unique(_column(k, "sample_index", np.int64),
+                            _column(k, "current_a", float))
+    timing = sorted(zip(t.stamp_ns().tolist(), t["late_commands"].tolist(),
+                        t["missing_commands"].tolist(), strict=True)) if len(t) else []
+    return Samples(si, sx, sc, ssat, sf.tolist(), st, ci, cr, ce, cde, cn, cfz,
+                   ki, ku, timing)
 
 
 @dataclass
@@ -374,7 +394,15 @@ def experiment_table(bag: BagReader, kinds: Iterable[str] | None = None
                      ) -> list[dict[str, Any]]:
     """One row per marked experiment: identity, parameters, bag metrics, live result,
     mismatches, or the error that kept it from being analysed."""
-    exps = list_experiments(bag)
+    cols: dict[str, Columns] | None = None
+    unreadable: BagError | None = None
+    try:
+        cols = read_markers_and_samples(bag)
+    except MissingTopicError:
+        raise
+    except BagError as exc:  # e.g. a corrupt chunk: the markers alone may still read
+        unreadable = exc
+    exps = list_experiments(bag, cols)
     want = None if kinds is None else set(kinds)
     samples: Samples | None = None
     rows = []
@@ -390,8 +418,10 @@ def experiment_table(bag: BagReader, kinds: Iterable[str] | None = None
         }
         if e.is_run:
             try:
+                if unreadable is not None:
+                    raise unreadable
                 if samples is None:
-                    samples = load_samples(bag)
+                    samples = load_samples(bag, cols)
                 trace = run_trace(samples, e)
                 row.update(run_summary(samples, e, trace))
                 row["mismatch"] = compare_live(row["metrics"], e.result)
