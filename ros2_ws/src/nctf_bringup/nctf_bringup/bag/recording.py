@@ -25,6 +25,8 @@ from .writer import BagWriter, ClosedBag, cdr_stamp_ns
 
 __all__ = ["DEFAULT_TOPICS", "MARKER_TOPIC", "Recording", "TopicSpec"]
 
+_monotonic = time.monotonic
+
 MARKER_TOPIC = "/experiment_markers"
 _MARKER_TYPE = "nctf_msgs/msg/ExperimentMarker"
 
@@ -67,8 +69,12 @@ def _marker_store() -> Any:
     return store
 
 
-@dataclass
+@dataclass(slots=True)
 class _Seen:
+    """Per topic: its channel, whether its stamp is sim time, what came so far."""
+
+    channel_id: int
+    stamped: bool
     received: int = 0
     last_stamp_ns: int = -1
 
@@ -85,7 +91,6 @@ class Recording:
     compression: str = "zstd"
     chunk_size: int = 1 << 20
     _writer: BagWriter = field(init=False, repr=False)
-    _ids: dict[str, int] = field(init=False, repr=False, default_factory=dict)
     _seen: dict[str, _Seen] = field(init=False, repr=False, default_factory=dict)
     _open_runs: set[str] = field(init=False, repr=False, default_factory=set)
     _last_stop_ns: int = field(init=False, default=-1)
@@ -96,19 +101,24 @@ class Recording:
         self._writer = BagWriter(self.path, compression=self.compression,
                                  chunk_size=self.chunk_size)
         for name, (typ, qos, stamped) in self.topics.items():
-            self._ids[name] = self._writer.add_topic(name, typ, qos, stamped=stamped)
-            self._seen[name] = _Seen()
-        self._stamped = {n for n, (_t, _q, s) in self.topics.items() if s}
+            cid = self._writer.add_topic(name, typ, qos, stamped=stamped)
+            self._seen[name] = _Seen(cid, bool(stamped))
+        self._stamped = [n for n, s in self._seen.items() if s.stamped]
+        self._write = self._writer.write
         self._last_rx = time.monotonic()
 
     def receive(self, topic: str, data: bytes) -> None:
-        """Count and write one serialized message of ``topic``."""
+        """Count and write one serialized message of ``topic``.
+
+        Runs per message at 20,000+ messages/s beside the control loop: kept to a few
+        attribute updates around ``BagWriter.write`` (scripts/bench_bag_write.py).
+        """
         seen = self._seen[topic]
         seen.received += 1
-        self._last_rx = time.monotonic()
-        t = self._writer.write(self._ids[topic], data)
-        if topic in self._stamped:
-            seen.last_stamp_ns = max(seen.last_stamp_ns, t)
+        self._last_rx = _monotonic()
+        t = self._write(seen.channel_id, data)
+        if seen.stamped and t > seen.last_stamp_ns:
+            seen.last_stamp_ns = t
         if topic == MARKER_TOPIC:
             self._track_marker(data)
 

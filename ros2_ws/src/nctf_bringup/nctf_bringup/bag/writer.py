@@ -5,7 +5,9 @@ it) and, once closed, ``metadata.yaml``. The MCAP file uses the ``ros2`` profile
 ``ros2msg`` schema per type with the full definition, ``cdr`` channels whose metadata
 carries ``offered_qos_profiles`` and ``topic_type_hash`` (as rosbag2_storage_mcap writes
 them), zstd- or lz4-compressed chunks with message indexes, and a summary (statistics,
-chunk and metadata indexes) so readers can seek and read in time order.
+chunk and metadata indexes) so readers can seek and read in time order. The MCAP records
+are built by ``mcap_file.McapFileWriter`` (the project's own: ``mcap``'s pure-Python
+writer cost ~20 us per message, too much beside a 5 kHz loop; see that module).
 
 Time: log_time and publish_time are the sim-time header stamp (read from the CDR bytes,
 no deserialisation) for types whose first field is a Header or Time, so the bag is in
@@ -22,16 +24,15 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from mcap.writer import CompressionType, IndexType, Writer
 
 from . import schemas
+from .mcap_file import COMPRESSIONS, McapFileWriter
 from .metadata import TopicInfo, bag_metadata, qos_profile, qos_yaml, write_metadata
 
 __all__ = ["BagWriter", "ClosedBag", "WriterError", "cdr_stamp_ns", "write_bag"]
 
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE}
-
+_STAMP_LE = struct.Struct("<iI").unpack_from  # builtin_interfaces/Time after the header
+_STAMP_BE = struct.Struct(">iI").unpack_from
 
 class WriterError(RuntimeError):
     """The bag cannot be written as asked; the message says why."""
@@ -42,8 +43,8 @@ def cdr_stamp_ns(data: bytes | memoryview) -> int:
     or as std_msgs/Header.stamp): int32 sec, uint32 nanosec after the 4-byte header."""
     if len(data) < 12:
         raise ValueError("CDR payload shorter than encapsulation header + stamp")
-    little = data[1] & 1  # encapsulation kind: 0x0001 CDR_LE, 0x0000 CDR_BE
-    sec, nsec = struct.unpack_from("<iI" if little else ">iI", data, 4)
+    # encapsulation kind: 0x0001 CDR_LE, 0x0000 CDR_BE
+    sec, nsec = (_STAMP_LE if data[1] & 1 else _STAMP_BE)(data, 4)
     return sec * 1_000_000_000 + nsec
 
 
@@ -85,24 +86,20 @@ class BagWriter:
         self.path = Path(folder)
         if self.path.exists() and (not self.path.is_dir() or any(self.path.iterdir())):
             raise WriterError(f"{self.path}: exists and is not an empty folder")
-        if compression not in _COMPRESSION:
-            raise WriterError(f"compression {compression!r} not in {sorted(_COMPRESSION)}")
+        if compression not in COMPRESSIONS:
+            raise WriterError(f"compression {compression!r} not in {sorted(COMPRESSIONS)}")
         self.path.mkdir(parents=True, exist_ok=True)
         self.mcap_path = self.path / f"{self.path.name}_0.mcap"
         self._search = tuple(str(p) for p in search)
         self._distro = ros_distro
         self._fh = open(self.mcap_path, "wb")  # noqa: SIM115 - closed in close()
-        self._mcap = Writer(self._fh, chunk_size=chunk_size,
-                            compression=_COMPRESSION[compression],
-                            index_types=IndexType.ALL, use_chunking=True,
-                            use_statistics=True, use_summary_offsets=True)
-        self._mcap.start(profile="ros2", library="nctf_bringup")
+        self._mcap = McapFileWriter(self._fh, profile="ros2", library="nctf_bringup",
+                                    compression=compression, chunk_size=chunk_size)
+        self._add_message = self._mcap.add_message
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
-        self._by_channel: dict[int, _Topic] = {}
+        self._by_channel: dict[int, _Topic] = {}  # emptied on close: write then refuses
         self._custom: dict[str, str] = {}
-        self._t_min = 2**63 - 1
-        self._t_max = 0
         self._last_ns = 0
         self._closed: ClosedBag | None = None
 
@@ -124,14 +121,15 @@ class BagWriter:
         type_name = schemas.normalize_type(type_name)
         if type_name not in self._schemas:
             text = schemas.message_definition(type_name, self._search)
-            self._schemas[type_name] = self._mcap.register_schema(
-                name=type_name, encoding="ros2msg", data=text.encode("utf-8"))
+            self._schemas[type_name] = self._mcap.add_schema(
+                type_name, "ros2msg", text.encode("utf-8"))
         profiles = [dict(q) for q in (qos if qos is not None else [qos_profile()])]
         thash = schemas.type_hash(type_name, self._search)
-        cid = self._mcap.register_channel(
-            topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name],
-            metadata={"offered_qos_profiles": qos_yaml(profiles), "topic_type_hash": thash},
-        )
+        if self._closed is not None:
+            raise WriterError(f"{self.path}: already closed")
+        cid = self._mcap.add_channel(
+            topic, "cdr", self._schemas[type_name],
+            {"offered_qos_profiles": qos_yaml(profiles), "topic_type_hash": thash})
         if stamped is None:
             stamped = schemas.stamp_first(type_name, self._search)
         t = _Topic(TopicInfo(topic, type_name, 0, profiles, thash), cid, bool(stamped))
@@ -154,21 +152,27 @@ class BagWriter:
         """
         t = self._by_channel.get(channel_id)
         if t is None:
+            if self._closed is not None:
+                raise WriterError(f"{self.path}: already closed")
             raise WriterError(f"unknown channel id {channel_id}")
-        if self._closed is not None:
-            raise WriterError(f"{self.path}: already closed")
+        if type(data) is not bytes:
+            data = bytes(data)  # kept until its chunk closes: no mutable buffer
         if log_time_ns is None:
-            log_time_ns = cdr_stamp_ns(data) if t.stamped else self._last_ns
-        pub = log_time_ns if publish_time_ns is None else publish_time_ns
-        info = t.info
-        self._mcap.add_message(channel_id, log_time_ns, bytes(data), pub, info.message_count)
-        info.message_count += 1
-        if log_time_ns < self._t_min:
-            self._t_min = log_time_ns
-        if log_time_ns > self._t_max:
-            self._t_max = log_time_ns
+            if t.stamped:  # cdr_stamp_ns inlined (a call is a tenth of this method)
+                if len(data) < 12:
+                    raise ValueError("CDR payload shorter than encapsulation header + stamp")
+                sec, nsec = (_STAMP_LE if data[1] & 1 else _STAMP_BE)(data, 4)
+                log_time_ns = sec * 1_000_000_000 + nsec
+            else:
+                log_time_ns = self._last_ns
         if log_time_ns > self._last_ns:
             self._last_ns = log_time_ns
+        info = t.info
+        seq = info.message_count
+        info.message_count = seq + 1
+        self._add_message(channel_id, log_time_ns,
+                          log_time_ns if publish_time_ns is None else publish_time_ns,
+                          seq, data)
         return log_time_ns
 
     def write_topic(self, topic: str, data: bytes, log_time_ns: int | None = None) -> int:
@@ -200,7 +204,8 @@ class BagWriter:
         if extra_counts:
             self._custom.update({f"received.{k}": str(v) for k, v in extra_counts.items()})
         infos = [t.info for t in self._topics.values()]
-        doc = bag_metadata(self.mcap_path.name, infos, self._t_min, self._t_max,
+        t_min, t_max = self._mcap.time_range
+        doc = bag_metadata(self.mcap_path.name, infos, t_min, t_max,
                            self._custom, ros_distro=self._distro)
         inner = doc["rosbag2_bagfile_information"]
         self._mcap.add_metadata("rosbag2", {
@@ -210,6 +215,7 @@ class BagWriter:
         })
         self._mcap.finish()
         self._fh.close()
+        self._by_channel = {}
         write_metadata(self.path, doc)
         self._closed = ClosedBag(self.path, self.mcap_path, inner["message_count"],
                                  self.counts)
