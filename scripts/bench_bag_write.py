@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""CPU cost of recording one message: Recording.receive + BagWriter.write (+ close).
+"""CPU cost of recording one message: Recording.receive + BagWriter.write.
 
     source scripts/env.sh && python scripts/bench_bag_write.py [--samples N] [--repeat R]
 
@@ -7,8 +7,9 @@ The message mix is the graph's: real CDR of every project type from tests/bag_fi
 (four per-sample topics at 5 kHz, /clock, markers, ...), fed in log-time order to
 ``nctf_bringup.bag.recording.Recording.receive`` as the recorder node does. Time is
 ``time.process_time`` (CPU of this process, all threads; less affected by other load
-than wall time) from the first receive to the end of ``close`` (so the last chunk's
-compression, the summary and metadata.yaml are included), best of ``--repeat`` runs.
+than wall time) over the receive loop (chunks closed and compressed on the way are
+in it), best of ``--repeat`` runs; ``close`` (last chunk, summary, two YAML dumps of the
+rosbag2 metadata: once per bag, not per message) is printed apart in ms.
 MB/s is payload (CDR) bytes per CPU second, 1 MB = 10^6 bytes.
 
 Baseline in the same run: the ``mcap`` package's writer (mcap.writer.Writer, as the
@@ -28,6 +29,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 for _p in ("ros2_ws/src/nctf_bringup", "ros2_ws/src/nctf_controller", "tests"):
@@ -48,8 +50,8 @@ def messages(samples: int, tmp: Path) -> tuple[dict[str, tuple[str, bool]],
     return topics, [(m.topic, m.data) for m in bag.messages()]
 
 
-def best(run: Callable[[int], float], repeat: int) -> float:
-    """Smallest CPU seconds of ``repeat`` runs (GC off inside each, as it is cheap
+def best(run: Callable[[int], Any], repeat: int) -> Any:
+    """Smallest result of ``repeat`` runs (GC off inside each, as it is cheap
     here and its pauses are not the writer's cost)."""
     out = []
     for k in range(repeat):
@@ -63,7 +65,8 @@ def best(run: Callable[[int], float], repeat: int) -> float:
 
 
 def bench_recording(topics: dict[str, tuple[str, bool]], msgs: list[tuple[str, bytes]],
-                    compression: str, tmp: Path, repeat: int) -> float:
+                    compression: str, tmp: Path, repeat: int) -> tuple[float, float]:
+    """(CPU s of the receive loop, CPU s of close)."""
     from nctf_bringup.bag.metadata import qos_profile
     from nctf_bringup.bag.recording import Recording
 
@@ -75,8 +78,9 @@ def bench_recording(topics: dict[str, tuple[str, bool]], msgs: list[tuple[str, b
         t0 = time.process_time()
         for topic, data in msgs:
             receive(topic, data)
+        t1 = time.process_time()
         rec.close()
-        return time.process_time() - t0
+        return t1 - t0, time.process_time() - t1
 
     return best(run, repeat)
 
@@ -84,7 +88,8 @@ def bench_recording(topics: dict[str, tuple[str, bool]], msgs: list[tuple[str, b
 def bench_mcap_package(topics: dict[str, tuple[str, bool]],
                        msgs: list[tuple[str, bytes]], compression: str, tmp: Path,
                        repeat: int) -> float | None:
-    """mcap.writer.Writer.add_message per message (None if mcap is not installed)."""
+    """CPU s of mcap.writer.Writer.add_message for every message (None if mcap is not
+    installed)."""
     try:
         from mcap.writer import CompressionType, IndexType, Writer
     except ImportError:
@@ -108,8 +113,9 @@ def bench_mcap_package(topics: dict[str, tuple[str, bool]],
                 t = cdr_stamp_ns(data)
                 w.add_message(ids[topic], t, data, t, seq[topic])
                 seq[topic] += 1
+            dt = time.process_time() - t0
             w.finish()
-            return time.process_time() - t0
+            return dt
 
     return best(run, repeat)
 
@@ -136,9 +142,10 @@ def main() -> int:
                 if base is not None:
                     print(f"  mcap {comp:>4}: mcap.writer.Writer.add_message "
                           f"{base / n * 1e6:6.2f} us per message")
-            dt = bench_recording(topics, msgs, comp, tmp, args.repeat)
-            print(f"  bag  {comp:>4}: Recording.receive + BagWriter.write + close "
-                  f"{dt / n * 1e6:6.2f} us per message, {payload / dt / 1e6:6.1f} MB/s")
+            dt, close = bench_recording(topics, msgs, comp, tmp, args.repeat)
+            print(f"  bag  {comp:>4}: Recording.receive + BagWriter.write "
+                  f"{dt / n * 1e6:6.2f} us per message, {payload / dt / 1e6:6.1f} MB/s; "
+                  f"close {close * 1e3:.1f} ms")
             if comp == "zstd":
                 line = (f"bench_bag_write: {n} messages, {dt / n * 1e6:.2f} us per message "
                         f"(CPU), {payload / dt / 1e6:.2f} MB/s")

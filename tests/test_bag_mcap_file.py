@@ -46,7 +46,7 @@ def synthetic(n: int = 6000, seed: int = 7) -> list[tuple[str, int, int, bytes]]
         topic = rng.choice(["/stage/state", "/stage/truth", "/controller/state"]
                            if k % 97 else ["/big"])
         size = rng.choice([0, 1, 12, 60, 100, 300]) if topic != "/big" else 20_000
-        t = k * 200_000 + rng.randint(-50_000, 50_000)
+        t = 1_000_000_000 + k * 200_000 + rng.randint(-50_000, 50_000)
         if k % 500 == 499:
             t -= 30_000_000  # late: earlier than a chunk's worth before it
         out.append((topic, t, t + 1_000 * (k % 3), rng.randbytes(size)))
@@ -289,8 +289,9 @@ def test_killed_recording_is_reported_and_every_closed_chunk_is_read(tmp_path, c
     written = synthetic(3000)
     for topic in ("/stage/state", "/big"):
         sent = [d for t, _l, _p, d in written if t == topic]
-        got = [m.data for m in bag.messages([topic])]
+        got = {m.sequence: m.data for m in bag.messages([topic])}  # time order != sent
         # every chunk closed before the kill is on disk: at most one chunk's worth lost
-        assert sent[: len(got)] == got
+        assert sorted(got) == list(range(len(got)))
+        assert [got[k] for k in range(len(got))] == sent[: len(got)]
         assert len(sent) - len(got) <= 16 * 1024 // 31 + 1
     assert sum(t.message_count for t in bag.topics.values()) > 2000

@@ -61,7 +61,10 @@ _LE_U64 = np.dtype("<u8")
 def _zstd() -> object:
     import zstandard
 
-    return zstandard.ZstdCompressor(level=3).compress  # what zstandard.compress() does
+    # Level 1, not zstandard's default 3 (what mcap's writer used): on the graph's CDR
+    # mix it gave 119,067 bytes per MiB of records against 120,060, at 70 % of the CPU
+    # (3.8 ms against 5.4 ms per MiB here, ~0.43 us per message against 0.61).
+    return zstandard.ZstdCompressor(level=1).compress
 
 
 def _lz4() -> object:
@@ -157,11 +160,12 @@ class McapFileWriter:
 
         Hot path: keep it to the pack, the appends and the size check.
         """
+        n = len(data)
+        head = _MSG_HEAD.pack(_MESSAGE, _MSG_FIXED + n, channel_id, sequence & _SEQ_MASK,
+                              log_time, publish_time)  # raises before any state changes
         pos = self._pos
         self._entry((channel_id, log_time, pos))
-        n = len(data)
-        self._append(_MSG_HEAD.pack(_MESSAGE, _MSG_FIXED + n, channel_id,
-                                    sequence & _SEQ_MASK, log_time, publish_time))
+        self._append(head)
         self._append(data)
         pos += 31 + n
         self._pos = pos
