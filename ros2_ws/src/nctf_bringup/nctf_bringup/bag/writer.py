@@ -34,6 +34,7 @@ __all__ = ["BagWriter", "ClosedBag", "WriterError", "cdr_stamp_ns", "write_bag"]
 _STAMP_LE = struct.Struct("<iI").unpack_from  # builtin_interfaces/Time after the header
 _STAMP_BE = struct.Struct(">iI").unpack_from
 
+
 class WriterError(RuntimeError):
     """The bag cannot be written as asked; the message says why."""
 
