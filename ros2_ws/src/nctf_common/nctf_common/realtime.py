@@ -3,12 +3,15 @@
 - Timer slack 1 ns instead of Linux's default 50 us (prctl PR_SET_TIMERSLACK): with the
   default, a 200 us sleep overshot by about 59 us, a third of the period.
 - The loop thread on one core (sched_setaffinity), so the scheduler does not move it.
-- SCHED_FIFO where the process may use it (root, or CAP_SYS_NICE / an rtprio limit);
-  refused otherwise, and the refusal is reported, not hidden.
+- SCHED_FIFO on request (NCTF_RT includes fifo) where the process may use it (root, or
+  CAP_SYS_NICE / an rtprio limit); a refusal is reported, not hidden. Not by default: on
+  two cores a FIFO loop that falls behind runs flat out and starves every other task on
+  its core (a test's 5 kHz reader of another process heard nothing for 30 s), and the
+  composed loop keeps time without it (docs/design.md).
 - The objects made at start-up moved out of the garbage collector's way (gc.freeze), so a
   full collection during a run walks only what the run made.
-Each setting can be turned off with NCTF_RT (a comma list of slack, affinity, fifo, gc;
-"none" for all) to compare them.
+NCTF_RT chooses them: a comma list of slack, affinity, fifo, gc (default
+slack,affinity,gc; "none" for none), to compare them.
 """
 
 from __future__ import annotations
@@ -22,10 +25,11 @@ FIFO_PRIORITY = 10
 """Low among real-time priorities: above every normal task, below the kernel's own
 threads (which use 50 and up)."""
 SETTINGS = ("slack", "affinity", "fifo", "gc")
+DEFAULT_SETTINGS = ("slack", "affinity", "gc")
 
 
 def _wanted() -> set[str]:
-    text = os.environ.get("NCTF_RT", ",".join(SETTINGS)).strip().lower()
+    text = os.environ.get("NCTF_RT", ",".join(DEFAULT_SETTINGS)).strip().lower()
     return set() if text in ("", "none") else {t.strip() for t in text.split(",")}
 
 
