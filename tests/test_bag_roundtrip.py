@@ -89,7 +89,7 @@ def test_schema_is_top_level_definition_then_each_dependency_after_a_delimiter()
     assert not first.startswith("=")
     blocks = text.split("\n" + "=" * 80 + "\n")
     assert [b.splitlines()[0] for b in blocks[1:]] == [
-        "MSG: std_msgs/msg/Header", "MSG: builtin_interfaces/msg/Time"]
+        "MSG: std_msgs/Header", "MSG: builtin_interfaces/Time"]
     assert (MSG_DIR / "StageState.msg").read_text().strip() in blocks[0]
 
 

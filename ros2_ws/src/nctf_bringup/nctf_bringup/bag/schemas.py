@@ -2,10 +2,16 @@
 
 A bag must be readable without the project installed, so every schema carries the full
 definition: the top-level .msg text first, then each dependency (recursively, each once)
-after a line of 80 ``=`` and a line ``MSG: pkg/msg/Type``. This is the ``ros2msg``
-encoding of rosbag2's docs/message_definition_encoding.md, which the mcap ROS 2 decoder
-and rosbags parse. Definitions are found as ``<prefix>/share/<pkg>/msg/<Type>.msg`` under
-the ament index (AMENT_PREFIX_PATH) or extra search roots (a source tree, for tests).
+after a line of 80 ``=`` and a line ``MSG: <name>``. This is the ``ros2msg`` encoding of
+rosbag2's docs/message_definition_encoding.md, which the mcap ROS 2 decoder and rosbags
+parse. ``<name>`` is the type as the field that uses it spells it (``std_msgs/Header``
+for ``std_msgs/Header header``; ``pkg/Type`` for a bare ``Type`` inside ``pkg``), which is
+what rosbag2 writes (rosbag2_cpp local_message_definition_source.cpp) and the only form
+Foxglove's parser (@foxglove/rosmsg) resolves: it looks a qualified field type up by
+exact name, so ``MSG: std_msgs/msg/Header`` left ``std_msgs/Header`` unresolved. A type
+spelled two ways gets a section under each, as in rosbag2. Definitions are found as
+``<prefix>/share/<pkg>/msg/<Type>.msg`` under the ament index (AMENT_PREFIX_PATH) or extra
+search roots (a source tree, for tests); services as ``.../srv/<Type>.srv``.
 """
 
 from __future__ import annotations
@@ -20,9 +26,11 @@ from pathlib import Path
 __all__ = [
     "DELIMITER",
     "SchemaError",
+    "dependency_names",
     "find_definition",
     "message_definition",
     "normalize_type",
+    "service_definitions",
     "stamp_first",
     "type_hash",
 ]
@@ -80,9 +88,11 @@ def find_definition(type_name: str, search: Sequence[str | Path] = ()) -> Path:
     )
 
 
-def _dependencies(text: str, package: str) -> list[str]:
-    """Message types of the fields of one .msg text, in order of appearance."""
-    out: list[str] = []
+def dependency_names(text: str, package: str) -> list[tuple[str, str]]:
+    """(spelled, type) of the message-typed fields of one .msg text of ``package``, each
+    once, in order of appearance: ``spelled`` is the name its ``MSG:`` section gets (the
+    field's spelling, a bare name prefixed with ``package/``), ``type`` 'pkg/msg/Type'."""
+    out: list[tuple[str, str]] = []
     for raw in text.splitlines():
         line = raw.split("#", 1)[0].strip()
         if not line:
@@ -95,30 +105,37 @@ def _dependencies(text: str, package: str) -> list[str]:
             continue  # a constant: primitive by definition
         if base in _PRIMITIVES:
             continue
-        dep = normalize_type(base, package)
+        dep = (base if "/" in base else f"{package}/{base}", normalize_type(base, package))
         if dep not in out:
             out.append(dep)
     return out
 
 
+def _full_text(text: str, package: str, search: tuple[str, ...]) -> str:
+    """A top-level .msg text of ``package`` followed by its dependency sections."""
+    texts: dict[str, str] = {}  # section name (as spelled) -> .msg text
+    order: list[str] = []
+    stack = list(dependency_names(text, package))
+    while stack:  # depth-first, each spelling once, in first-seen order (as rosbag2)
+        spelled, t = stack.pop(0)
+        if spelled in texts:
+            continue
+        dep = find_definition(t, search).read_text(encoding="utf-8")
+        texts[spelled] = dep.rstrip("\n")
+        order.append(spelled)
+        stack[0:0] = [d for d in dependency_names(dep, t.split("/")[0])
+                      if d[0] not in texts]
+    parts = [text.rstrip("\n")]
+    for name in order:
+        parts.append(f"{DELIMITER}\nMSG: {name}\n{texts[name]}")
+    return "\n".join(parts) + "\n"
+
+
 @lru_cache(maxsize=256)
 def _definition_cached(type_name: str, search: tuple[str, ...]) -> str:
     root = normalize_type(type_name)
-    texts: dict[str, str] = {}
-    order: list[str] = []
-    stack = [root]
-    while stack:  # depth-first, each type once, in first-seen order
-        t = stack.pop(0)
-        if t in texts:
-            continue
-        text = find_definition(t, search).read_text(encoding="utf-8")
-        texts[t] = text.rstrip("\n")
-        order.append(t)
-        stack[0:0] = [d for d in _dependencies(text, t.split("/")[0]) if d not in texts]
-    parts = [texts[root]]
-    for t in order[1:]:
-        parts.append(f"{DELIMITER}\nMSG: {t}\n{texts[t]}")
-    return "\n".join(parts) + "\n"
+    text = find_definition(root, search).read_text(encoding="utf-8")
+    return _full_text(text, root.split("/")[0], search)
 
 
 def message_definition(type_name: str, search: Iterable[str | Path] = ()) -> str:
@@ -166,3 +183,28 @@ def stamp_first(type_name: str, search: Iterable[str | Path] = ()) -> bool:
             return False
         return normalize_type(base, pkg) in ("std_msgs/msg/Header", "builtin_interfaces/msg/Time")
     return False
+
+
+def service_definitions(srv_type: str, search: Iterable[str | Path] = ()
+                        ) -> tuple[str, str]:
+    """(request, response) ros2msg definitions of 'pkg/srv/Type', each with its
+    dependencies, from ``share/<pkg>/srv/<Type>.srv`` (the halves around ``---``): the
+    schemas a Foxglove client needs to encode a service call in CDR."""
+    parts = srv_type.split("/")
+    if len(parts) != 3 or parts[1] != "srv":
+        raise SchemaError(f"not a service type name: {srv_type!r} (want pkg/srv/Type)")
+    pkg, _, typ = parts
+    roots = _roots(tuple(search))
+    for root in roots:
+        path = root / pkg / "srv" / f"{typ}.srv"
+        if path.is_file():
+            break
+    else:
+        raise SchemaError(f"no definition of {srv_type}: {pkg}/srv/{typ}.srv is in none "
+                          f"of {[str(r) for r in roots] or ['(AMENT_PREFIX_PATH is empty)']}")
+    text = path.read_text(encoding="utf-8")
+    halves = re.split(r"^---\s*$", text, maxsplit=1, flags=re.M)
+    if len(halves) != 2:
+        raise SchemaError(f"{path}: no '---' between request and response")
+    keep = tuple(str(p) for p in search)
+    return tuple(_full_text(h.strip("\n") + "\n", pkg, keep) for h in halves)  # type: ignore[return-value]
