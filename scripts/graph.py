@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Bring the NCTF stage graph up and down with one command, no ROS 2 distro needed.
 
-    ./scripts/graph.py up [--record] [--time-mode lockstep|realtime] [--seed N]
+    ./scripts/graph.py up [--record] [--view] [--time-mode lockstep|realtime] [--seed N]
                           [--params FILE ...] [--domain-id D] [--nodes sim,controller]
     ./scripts/graph.py status
     ./scripts/graph.py down
@@ -100,6 +100,7 @@ NODES: tuple[NodeSpec, ...] = (
               "/tuner/run_full_tuning")),
     NodeSpec("recorder", "nctf_bringup", "recorder_node", "nctf_recorder",
              ("/recorder/start", "/recorder/stop"), optional=True),
+    NodeSpec("view", "nctf_bringup", "foxglove_view", "foxglove_view", (), optional=True),
 )
 NODE_BY_KEY = {n.key: n for n in NODES}
 DEFAULT_KEYS = ("sim", "controller", "tuner")
@@ -340,6 +341,8 @@ class Graph:
         run_dir: Path | None = None,
         nodes: Sequence[str] = DEFAULT_KEYS,
         record: bool = False,
+        view: bool = False,
+        view_params: Mapping[str, object] | None = None,
         time_mode: str | None = None,
         seed: int | None = None,
         params_files: Sequence[Path] = (),
@@ -355,6 +358,7 @@ class Graph:
         self.install = Path(install).resolve()
         self._run_dir = run_dir
         keys = list(nodes) + (["recorder"] if record and "recorder" not in nodes else [])
+        keys += ["view"] if view and "view" not in keys else []
         unknown = [k for k in keys if k not in NODE_BY_KEY]
         if unknown:
             raise GraphError(f"unknown node(s) {unknown}; known: {list(NODE_BY_KEY)}")
@@ -364,6 +368,7 @@ class Graph:
         self.time_mode, self.seed = time_mode, seed
         self.params_files = [Path(p).resolve() for p in params_files]
         self.sim_params = dict(sim_params or {})
+        self.view_params = dict(view_params or {})  # the Foxglove view's, e.g. port
         self.discovery = resolve_discovery(discovery)
         self.ready_timeout_s = ready_timeout_s
         self.extra_env = dict(extra_env or {})
@@ -395,6 +400,9 @@ class Graph:
             if self.seed is not None:
                 sim["seed"] = int(self.seed)
             for name, value in sim.items():
+                ros_args += ["-p", f"{name}:={_param_text(value)}"]
+        if spec.key == "view":
+            for name, value in self.view_params.items():
                 ros_args += ["-p", f"{name}:={_param_text(value)}"]
         if spec.key == "controller" and self.time_mode is not None:
             ros_args += ["-p", f"time_mode:={self.time_mode}"]  # the stage's, told
@@ -622,7 +630,9 @@ def cmd_up(args: argparse.Namespace) -> int:
         return 1
     keys = args.nodes.split(",") if args.nodes else list(DEFAULT_KEYS)
     g = Graph(args.domain_id, install=Path(args.install), run_dir=run_dir, nodes=keys,
-              record=args.record, time_mode=args.time_mode, seed=args.seed,
+              record=args.record, view=args.view,
+              view_params={"port": args.view_port} if args.view_port is not None else None,
+              time_mode=args.time_mode, seed=args.seed,
               params_files=args.params, discovery=args.discovery,
               ready_timeout_s=args.timeout, log=print)
     state_file = run_dir / "graph.json"
@@ -714,6 +724,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub = ap.add_subparsers(dest="command", required=True)
     up = sub.add_parser("up", help="start the graph and wait until it is ready")
     up.add_argument("--record", action="store_true", help="also start the recorder node")
+    up.add_argument("--view", action="store_true",
+                    help="also start the Foxglove live view (ws://127.0.0.1:8765)")
+    up.add_argument("--view-port", type=int, default=None,
+                    help="the view's WebSocket port (default 8765)")
     up.add_argument("--nodes", help=f"comma-separated subset of {','.join(NODE_BY_KEY)}")
     up.add_argument("--time-mode", choices=("lockstep", "realtime"))
     up.add_argument("--seed", type=int, help="the simulator's noise seed")

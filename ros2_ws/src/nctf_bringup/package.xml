@@ -24,6 +24,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <!-- foxglove_view: the pip package foxglove-sdk (scripts/requirements.txt) -->
 
   <test_depend>python3-pytest</test_depend>
 

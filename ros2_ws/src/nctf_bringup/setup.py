@@ -14,6 +14,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.xml")),
+        ("share/" + package_name + "/config/foxglove", glob("config/foxglove/*.json")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
@@ -26,6 +27,7 @@ setup(
         "console_scripts": [
             "recorder_node = nctf_bringup.recorder_node:main",
             "replay_node = nctf_bringup.replay_node:main",
+            "foxglove_view = nctf_bringup.foxglove_view_node:main",
         ],
     },
 )

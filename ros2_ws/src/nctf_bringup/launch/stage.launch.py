@@ -2,6 +2,7 @@
 
     ros2 launch nctf_bringup stage.launch.py
     ros2 launch nctf_bringup stage.launch.py time_mode:=realtime seed:=3 record:=true
+    ros2 launch nctf_bringup stage.launch.py view:=true     # + Foxglove on ws://127.0.0.1:8765
     ros2 launch nctf_bringup stage.launch.py params_file:=/path/to/overrides.yaml
 
 Each node loads its parameter YAML from this package's config/ (stage_table1.yaml,
@@ -25,6 +26,8 @@ ARGS = {
     "time_mode": ("lockstep", "lockstep (deterministic) or realtime (5 kHz wall clock)"),
     "seed": ("", "the simulator's laser noise seed; '': the parameter files' (0)"),
     "record": ("false", "also start the recorder node (recorder/start, recorder/stop)"),
+    "view": ("false", "also start the Foxglove live view (foxglove_view, docs/foxglove.md)"),
+    "view_port": ("8765", "the view's WebSocket port (on 127.0.0.1; docs/security.md)"),
     "params_file": ("", "extra ROS parameter YAML for every node, applied last"),
     "stage_params": ("", "stage parameter YAML; '': config/stage_table1.yaml"),
     "controller_params": ("", "controller parameter YAML; '': config/controller.yaml"),
@@ -64,6 +67,12 @@ def _nodes(context):
         nodes.append(Node(package="nctf_bringup", executable="recorder_node",
                           name="nctf_recorder",
                           parameters=[arg("params_file")] if arg("params_file") else [],
+                          output="screen", ros_arguments=ros_args))
+    if arg("view").lower() in ("true", "1", "yes"):
+        nodes.append(Node(package="nctf_bringup", executable="foxglove_view",
+                          name="foxglove_view",
+                          parameters=[*([arg("params_file")] if arg("params_file") else []),
+                                      {"port": int(arg("view_port"))}],
                           output="screen", ros_arguments=ros_args))
     return nodes
 

@@ -1,0 +1,396 @@
+"""Foxglove live view: the graph's topics over the Foxglove WebSocket protocol.
+
+``ros2 run nctf_bringup foxglove_view`` (``graph.py up --view``) serves
+ws://127.0.0.1:8765 (subprotocol foxglove.websocket.v1, foxglove-sdk's server). Every
+topic in the graph is advertised as a ``cdr`` channel with its ``ros2msg`` schema (the
+recorder's, nctf_bringup.bag.schemas), found by listing the graph every
+``discovery_period_s``; a replay's topics appear the same way. The CDR bytes are
+forwarded as DDS delivered them, never decoded (as foxglove_bridge does).
+
+Cost to the loop: a topic gets a DDS subscription only while a client subscribes to
+its channel (none: no extra reader on any writer), on a node that is never spun
+(``_taps``), so nothing is pushed through Python per message; a timer takes from them at
+``max_rate_hz``. A per-sample stream is best effort, depth 1: the newest sample per poll
+is forwarded, the rest are overwritten inside DDS (``view.Tap``), and a slow view or
+browser can never hold the loop's writers back. The other topics (none of them on the
+loop) are reliable, depth ``event_depth``, and forwarded whole.
+
+Services: the graph's own services (tuner/*, stage/*, controller/*, recorder/*) are
+offered to Foxglove's Service Call panel with CDR request/response schemas; a call is
+decoded, made on the graph with nctf_bringup.client.GraphClient (one at a time) and its
+response encoded back. Parameters: Foxglove's parameter view gets and sets the graph
+nodes' parameters as ``/<node>.<name>``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import threading
+import time
+from typing import Any
+
+import foxglove
+import rclpy
+from foxglove import Schema
+from foxglove.channel import Channel
+from foxglove.websocket import (
+    Capability,
+    MessageSchema,
+    Parameter,
+    Service,
+    ServiceRequest,
+    ServiceSchema,
+)
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+
+from . import view
+from .bag.recording import DEFAULT_TOPICS
+from .recorder_node import message_class
+
+_PARAMS: dict[str, tuple[Any, str]] = {
+    "host": ("127.0.0.1", "address to serve on; 0.0.0.0 reaches the network "
+                          "(docs/security.md: anyone reaching it can command the stage)"),
+    "port": (8765, "WebSocket port (0: any free port, written to the log)"),
+    "max_rate_hz": (100.0, "per-topic rate of the per-sample streams: the newest sample "
+                           "is forwarded this often (the poll rate of every topic)"),
+    "stream_topics": (list(view.DEFAULT_STREAMS), "per-sample topics (rate-limited)"),
+    "exclude_topics": (list(view.DEFAULT_EXCLUDE), "topics never advertised"),
+    "event_depth": (100, "queue depth of the other (event) topics' subscriptions"),
+    "discovery_period_s": (1.0, "how often the graph's topics and services are listed"),
+    "services": (True, "offer the graph's services to Foxglove's Service Call panel"),
+    "parameters": (True, "offer the graph nodes' parameters to Foxglove"),
+    "service_timeout_s": (600.0, "longest wait for a service call's answer"),
+    "message_backlog": (1024, "messages buffered per client before the oldest is dropped"),
+    "status_period_s": (10.0, "how often the forwarded rates are logged (0: never)"),
+}
+
+
+def _stream_qos() -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def _event_qos(depth: int, transient_local: bool) -> QoSProfile:
+    """Reliable for the occasional messages (markers, progress, timing): none of them is
+    on the control loop, and a KEEP_LAST writer never waits for a reader; transient
+    local where the project's publisher is (the experiment markers), so a view started
+    mid-experiment still shows the run's start marker."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient_local
+                                  else DurabilityPolicy.VOLATILE))
+
+
+def service_class(type_name: str) -> Any:
+    """'pkg/srv/Type' -> the generated service class."""
+    pkg, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+class FoxgloveViewNode(Node):
+    """Wiring only: graph listing -> channels; client subscriptions -> DDS taps; a timer
+    -> Channel.log of the taps' bytes; Foxglove service calls -> graph service calls."""
+
+    def __init__(self) -> None:
+        super().__init__("foxglove_view")
+        for name, (default, text) in _PARAMS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=text))
+        p = {n: self.get_parameter(n).value for n in _PARAMS}
+        self.max_rate_hz = float(p["max_rate_hz"])
+        if self.max_rate_hz <= 0:
+            raise ValueError(f"max_rate_hz = {self.max_rate_hz} must be > 0")
+        self.streams = [t for t in p["stream_topics"] if t]
+        self.exclude = [t for t in p["exclude_topics"] if t]
+        self.event_depth = int(p["event_depth"])
+        # Subscriptions live on a node nobody spins: the poll takes from them directly,
+        # so a 5 kHz stream costs no executor dispatch per message.
+        self._taps_node = rclpy.create_node(
+            "_foxglove_view_taps", context=self.context, use_global_arguments=False,
+            start_parameter_services=False)
+        self.plans: dict[str, view.ChannelPlan] = {}
+        self.channels: dict[str, Channel] = {}
+        self.taps: dict[str, tuple[Any, view.Tap]] = {}
+        self.skipped: dict[str, str] = {}
+        self.clock = view.SimClock()
+        self._sent_time = -1
+        self._meter = view.RateMeter()
+        self._last_status = time.monotonic()
+        self._services: dict[str, str] = {}
+        self._service_skipped: dict[str, str] = {}
+        self._calls = None  # GraphClient, made at the first call
+        self._calls_lock = threading.Lock()
+        caps = [Capability.Time]
+        if p["services"]:
+            caps.append(Capability.Services)
+        if p["parameters"]:
+            caps.append(Capability.Parameters)
+        self.server = foxglove.start_server(
+            name="nctf_stage", host=str(p["host"]), port=int(p["port"]),
+            capabilities=caps, supported_encodings=["cdr"],
+            server_listener=_Listener(self) if p["parameters"] else None,
+            message_backlog_size=int(p["message_backlog"]))
+        self.get_logger().info(
+            f"Foxglove WebSocket server on ws://{p['host']}:{self.server.port} "
+            f"(max_rate_hz {self.max_rate_hz:g} per stream topic)")
+        self.discover()
+        self.create_timer(float(p["discovery_period_s"]), self.discover)
+        self.create_timer(1.0 / self.max_rate_hz, self.poll)
+
+    # -- channels ------------------------------------------------------------------------
+    def discover(self) -> None:
+        """Advertise the graph's topics (new ones, or one whose type changed)."""
+        topics = self.get_topic_names_and_types()
+        plans, skipped = view.plan_channels(topics, streams=self.streams,
+                                            exclude=self.exclude)
+        for topic, why in skipped.items():
+            if self.skipped.get(topic) != why and why != "excluded":
+                self.get_logger().warning(f"not advertising {topic}: {why}")
+        self.skipped = skipped
+        for topic, plan in plans.items():
+            old = self.plans.get(topic)
+            if old is not None and old.type == plan.type:
+                continue
+            if old is not None:  # the type changed: a new channel with the new schema
+                self._close_tap(topic)
+                self.channels.pop(topic).close()
+            self.plans[topic] = plan
+            self.channels[topic] = Channel(
+                topic, message_encoding="cdr",
+                schema=Schema(name=plan.type, encoding="ros2msg",
+                              data=plan.schema.encode("utf-8")))
+            self.get_logger().info(f"advertising {topic} ({plan.type}"
+                                   f"{', rate-limited' if plan.stream else ''})")
+        self._discover_services()
+
+    def _discover_services(self) -> None:
+        if not self.get_parameter("services").value:
+            return
+        found, skipped = view.service_plan(self.get_service_names_and_types())
+        for name, why in skipped.items():
+            if self._service_skipped.get(name) != why:
+                self.get_logger().warning(f"not offering service {name}: {why}")
+        self._service_skipped = skipped
+        new = [n for n in found if self._services.get(n) != found[n][0]]
+        if not new:
+            return
+        stale = [n for n in new if n in self._services]
+        if stale:
+            self.server.remove_services(stale)
+        self.server.add_services([self._service(n, *found[n]) for n in new])
+        for n in new:
+            self._services[n] = found[n][0]
+        self.get_logger().info(f"offering services {', '.join(sorted(new))}")
+
+    def _service(self, name: str, type_name: str, req: str, res: str) -> Service:
+        def schema(suffix: str, text: str) -> MessageSchema:
+            return MessageSchema(encoding="cdr", schema=Schema(
+                name=f"{type_name}_{suffix}", encoding="ros2msg", data=text.encode()))
+
+        return Service(name, schema=ServiceSchema(
+            type_name, request=schema("Request", req), response=schema("Response", res)),
+            handler=lambda request, n=name, t=type_name: self._call(n, t, request))
+
+    # -- forwarding ----------------------------------------------------------------------
+    def poll(self) -> None:
+        """Follow the clients' subscriptions, then forward what the taps hold."""
+        wanted = [t for t, ch in self.channels.items() if ch.has_sinks()]
+        to_open, to_close = view.reconcile(wanted, self.taps)
+        for topic in to_close:
+            self._close_tap(topic)
+        for topic in to_open:
+            self._open_tap(topic)
+        for topic, (sub, tap) in self.taps.items():
+            channel = self.channels[topic]
+            for data in tap.poll(lambda s=sub: _take(s)):
+                channel.log(data, log_time=self.clock.log_time(tap.plan, data))
+        if self.clock.latest_ns != self._sent_time and self.taps:
+            self._sent_time = self.clock.latest_ns
+            self.server.broadcast_time(self._sent_time)
+        self._status()
+
+    def _open_tap(self, topic: str) -> None:
+        plan = self.plans[topic]
+        known = DEFAULT_TOPICS.get(topic)
+        qos = _stream_qos() if plan.stream else _event_qos(
+            self.event_depth, known is not None and known.durability == "transient_local")
+        sub = self._taps_node.create_subscription(
+            message_class(plan.type), topic, lambda _m: None, qos, raw=True)
+        self.taps[topic] = (sub, view.Tap(plan))
+        self.get_logger().info(f"a client subscribed to {topic}: DDS subscription opened")
+
+    def _close_tap(self, topic: str) -> None:
+        entry = self.taps.pop(topic, None)
+        if entry is not None:
+            self._taps_node.destroy_subscription(entry[0])
+            self.get_logger().info(f"no client on {topic}: DDS subscription closed")
+
+    def _status(self) -> None:
+        period = float(self.get_parameter("status_period_s").value)
+        now = time.monotonic()
+        if period <= 0 or now - self._last_status < period:
+            return
+        rates = self._meter.rates({t: tap for t, (_s, tap) in self.taps.items()},
+                                  now - self._last_status)
+        self._last_status = now
+        if rates:
+            self.get_logger().info("forwarded msg/s: " + ", ".join(
+                f"{t} {r:.0f}" for t, r in sorted(rates.items())))
+
+    # -- services and parameters (called on the server's threads) -----------------------
+    def _graph_client(self) -> Any:
+        if self._calls is None:
+            from .client import GraphClient
+
+            domain = self.context.get_domain_id()
+            self._calls = GraphClient(domain, name="_foxglove_view_calls")
+        return self._calls
+
+    def _call(self, name: str, type_name: str, request: ServiceRequest) -> bytes:
+        """A Foxglove service call made on the graph; an exception's text is what the
+        client is told (the SDK answers a raised error with a call failure)."""
+        srv = service_class(type_name)
+        try:
+            req = deserialize_message(bytes(request.payload), srv.Request)
+        except Exception as exc:
+            raise ValueError(f"{name}: the request is not a CDR {type_name} "
+                             f"request ({exc})") from exc
+        self.get_logger().info(f"Foxglove client {request.client_id} calls {name}")
+        with self._calls_lock:
+            res = self._graph_client().call(
+                srv, name, req, float(self.get_parameter("service_timeout_s").value))
+        if res is None:
+            raise RuntimeError(f"{name}: no answer")
+        return serialize_message(res)
+
+    def get_parameters(self, names: list[str]) -> list[Parameter]:
+        """Parameters of the graph's nodes as '/<node>.<name>' (all of them when names
+        is empty)."""
+        from rcl_interfaces.srv import GetParameters, ListParameters
+
+        out: list[Parameter] = []
+        wanted = _by_node(names)
+        with self._calls_lock:
+            client = self._graph_client()
+            nodes = wanted or {
+                (ns.rstrip("/") + "/" + n): [] for n, ns in self.get_node_names_and_namespaces()
+                if not n.startswith("_") and n != self.get_name()}
+            for node, params in nodes.items():
+                if not params:
+                    listed = client.call(ListParameters, f"{node}/list_parameters",
+                                         ListParameters.Request(), 5.0)
+                    params = list(listed.result.names) if listed else []
+                if not params:
+                    continue
+                got = client.call(GetParameters, f"{node}/get_parameters",
+                                  GetParameters.Request(names=params), 5.0)
+                if got is None:
+                    continue
+                for pname, value in zip(params, got.values, strict=False):
+                    native = _native(value)
+                    if native is not None:
+                        out.append(Parameter(f"{node}.{pname}", value=native))
+        return out
+
+    def set_parameters(self, params: list[Parameter]) -> list[Parameter]:
+        """Set '/<node>.<name>' parameters on their nodes; a refused value is logged
+        with the node's reason and the current value is returned."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter as RosParameter
+
+        with self._calls_lock:
+            client = self._graph_client()
+            for p in params:
+                node, _, pname = p.name.rpartition(".")
+                value = p.get_value()
+                res = client.call(SetParameters, f"{node}/set_parameters",
+                                  SetParameters.Request(parameters=[
+                                      RosParameter(pname, value=value).to_parameter_msg()]),
+                                  5.0)
+                if res is None or not res.results[0].successful:
+                    self.get_logger().warning(
+                        f"set {p.name} = {value!r} refused: "
+                        f"{res.results[0].reason if res else 'no answer'}")
+        return self.get_parameters([p.name for p in params])
+
+    def close(self) -> None:
+        self.server.stop()
+        if self._calls is not None:
+            self._calls.close()
+        self._taps_node.destroy_node()
+
+
+def _take(sub: Any) -> bytes | None:
+    with sub.handle:
+        got = sub.handle.take_message(sub.msg_type, True)
+    return None if got is None else got[0]
+
+
+def _by_node(names: list[str]) -> dict[str, list[str]]:
+    out: dict[str, list[str]] = {}
+    for n in names:
+        node, _, pname = n.rpartition(".")
+        if node.startswith("/") and pname:
+            out.setdefault(node, []).append(pname)
+    return out
+
+
+def _native(value: Any) -> Any:
+    """rcl_interfaces ParameterValue -> a Python value Foxglove shows (None: not set)."""
+    from rclpy.parameter import parameter_value_to_python
+
+    try:
+        v = parameter_value_to_python(value)
+    except Exception:  # an unset or unknown-type value: not shown
+        return None
+    return list(v) if isinstance(v, (tuple,)) or hasattr(v, "tolist") else v
+
+
+class _Listener:
+    """Foxglove parameter requests -> the node (the SDK calls these on its threads)."""
+
+    def __init__(self, node: FoxgloveViewNode) -> None:
+        self.node = node
+
+    def on_get_parameters(self, client: Any, param_names: list[str],
+                          request_id: str | None = None) -> list[Parameter]:
+        try:
+            return self.node.get_parameters(list(param_names))
+        except Exception as exc:  # never let a client's request take the server down
+            self.node.get_logger().warning(f"get parameters failed: {exc}")
+            return []
+
+    def on_set_parameters(self, client: Any, parameters: list[Parameter],
+                          request_id: str | None = None) -> list[Parameter]:
+        try:
+            return self.node.set_parameters(list(parameters))
+        except Exception as exc:
+            self.node.get_logger().warning(f"set parameters failed: {exc}")
+            return []
+
+
+def main(argv: list[str] | None = None) -> int:
+    rclpy.init(args=argv if argv is not None else sys.argv)
+    node = None
+    try:
+        node = FoxgloveViewNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
