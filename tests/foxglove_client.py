@@ -1,5 +1,10 @@
-"""A minimal Foxglove WebSocket protocol client (foxglove.websocket.v1) on the
-`websockets` package, as the Foxglove app speaks it: not the SDK's own loopback.
+"""A minimal Foxglove WebSocket protocol client on the `websockets` package, as the
+Foxglove app speaks it: not the SDK's own loopback.
+
+Subprotocol: foxglove-sdk's server (0.30.3, as foxglove_bridge 3.x) accepts only
+``foxglove.sdk.v1``, the same protocol as ``foxglove.websocket.v1`` under its new name; a
+client offering only the old name is refused at the handshake (HTTP 400 "Missing
+expected sec-websocket-protocol header"). Current Foxglove offers the new name.
 
 JSON text frames carry serverInfo, advertise, advertiseServices, status and
 serviceCallFailure; binary frames carry message data (opcode 1: subscription id,
@@ -18,7 +23,8 @@ from typing import Any
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import ClientConnection, connect
 
-SUBPROTOCOL = "foxglove.websocket.v1"
+SUBPROTOCOL = "foxglove.sdk.v1"
+OLD_SUBPROTOCOL = "foxglove.websocket.v1"
 
 
 @dataclass
@@ -38,9 +44,11 @@ class Received:
 class FoxgloveClient:
     """One WebSocket connection to the view."""
 
-    def __init__(self, url: str, timeout_s: float = 10.0) -> None:
-        self.ws: ClientConnection = connect(url, subprotocols=[SUBPROTOCOL],
-                                            open_timeout=timeout_s, max_size=None)
+    def __init__(self, url: str, timeout_s: float = 10.0,
+                 subprotocols: tuple[str, ...] = (SUBPROTOCOL,)) -> None:
+        self.ws: ClientConnection = connect(
+            url, subprotocols=list(subprotocols), open_timeout=timeout_s, max_size=None,
+            proxy=None, compression=None, legacy=True)
         assert self.ws.subprotocol == SUBPROTOCOL, self.ws.subprotocol
         self.got = Received()
         self._next_id = 1

@@ -1,9 +1,10 @@
 """The Foxglove live view in a real graph, read by a real WebSocket client.
 
 A graph (simulator, controller, tuner, foxglove_view) on its own domain; the client
-(tests/foxglove_client.py, the `websockets` package) connects with the
-foxglove.websocket.v1 subprotocol, reads the advertised channels and schemas,
-subscribes to /stage/state and decodes the CDR bytes with rosbags from the advertised
+(tests/foxglove_client.py, the `websockets` package) connects with the foxglove.sdk.v1
+subprotocol (the SDK's name for the Foxglove WebSocket protocol), reads the advertised
+channels and schemas, subscribes to /stage/state and decodes the CDR bytes with rosbags
+from the advertised
 schema. An open-loop run started through the view's service (as Foxglove's Service Call
 panel does) must move the laser position in what the client decodes. Clients that come
 and go, or send garbage, leave the view and the graph running. A recorded bag replayed
@@ -75,7 +76,7 @@ def test_channels_schemas_and_a_run_started_through_the_view_seen_in_decoded_sta
         for t, m in before:
             assert t == m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
         idx = [m.sample_index for _t, m in before]
-        assert idx == sorted(idx) and len(set(idx)) == len(idx)
+        assert idx == sorted(idx)  # in order (a lockstep resend repeats one)
         x0 = before[-1][1].position_m
 
         # An open-loop run through the view's service, CDR-encoded as Foxglove does.
@@ -103,6 +104,12 @@ def test_channels_schemas_and_a_run_started_through_the_view_seen_in_decoded_sta
 
 def test_clients_that_come_and_go_or_send_garbage_leave_the_view_and_graph_running(graph):
     g, url = graph
+    from foxglove_client import OLD_SUBPROTOCOL
+    from websockets.exceptions import InvalidStatus
+
+    with pytest.raises(InvalidStatus) as refused:  # the protocol's old name alone
+        FoxgloveClient(url, subprotocols=(OLD_SUBPROTOCOL,))
+    assert refused.value.response.status_code == 400
     for i in range(15):  # connect, sometimes subscribe, drop without unsubscribing
         with FoxgloveClient(url) as c:
             if i % 2:

@@ -1,7 +1,8 @@
 """Foxglove live view: the graph's topics over the Foxglove WebSocket protocol.
 
 ``ros2 run nctf_bringup foxglove_view`` (``graph.py up --view``) serves
-ws://127.0.0.1:8765 (subprotocol foxglove.websocket.v1, foxglove-sdk's server). Every
+ws://127.0.0.1:8765 (foxglove-sdk's server: subprotocol ``foxglove.sdk.v1``, the
+Foxglove WebSocket protocol under its current name, as foxglove_bridge 3.x). Every
 topic in the graph is advertised as a ``cdr`` channel with its ``ros2msg`` schema (the
 recorder's, nctf_bringup.bag.schemas), found by listing the graph every
 ``discovery_period_s``; a replay's topics appear the same way. The CDR bytes are
@@ -38,6 +39,7 @@ from foxglove.websocket import (
     Capability,
     MessageSchema,
     Parameter,
+    ServerListener,
     Service,
     ServiceRequest,
     ServiceSchema,
@@ -117,12 +119,12 @@ class FoxgloveViewNode(Node):
         self.channels: dict[str, Channel] = {}
         self.taps: dict[str, tuple[Any, view.Tap]] = {}
         self.skipped: dict[str, str] = {}
-        self.clock = view.SimClock()
+        self.sim_clock = view.SimClock()
         self._sent_time = -1
         self._meter = view.RateMeter()
         self._last_status = time.monotonic()
-        self._services: dict[str, str] = {}
-        self._service_skipped: dict[str, str] = {}
+        self._offered: dict[str, str] = {}
+        self._offered_skipped: dict[str, str] = {}
         self._calls = None  # GraphClient, made at the first call
         self._calls_lock = threading.Lock()
         caps = [Capability.Time]
@@ -133,7 +135,7 @@ class FoxgloveViewNode(Node):
         self.server = foxglove.start_server(
             name="nctf_stage", host=str(p["host"]), port=int(p["port"]),
             capabilities=caps, supported_encodings=["cdr"],
-            server_listener=_Listener(self) if p["parameters"] else None,
+            server_listener=_Listener(self),
             message_backlog_size=int(p["message_backlog"]))
         self.get_logger().info(
             f"Foxglove WebSocket server on ws://{p['host']}:{self.server.port} "
@@ -171,20 +173,24 @@ class FoxgloveViewNode(Node):
     def _discover_services(self) -> None:
         if not self.get_parameter("services").value:
             return
-        found, skipped = view.service_plan(self.get_service_names_and_types())
+        # The graph also lists services that only have clients (the tuner's of
+        # recorder/*): offered only where a server answers.
+        served = [(n, t) for n, t in self.get_service_names_and_types()
+                  if self.count_services(n) > 0]
+        found, skipped = view.service_plan(served)
         for name, why in skipped.items():
-            if self._service_skipped.get(name) != why:
+            if self._offered_skipped.get(name) != why:
                 self.get_logger().warning(f"not offering service {name}: {why}")
-        self._service_skipped = skipped
-        new = [n for n in found if self._services.get(n) != found[n][0]]
+        self._offered_skipped = skipped
+        new = [n for n in found if self._offered.get(n) != found[n][0]]
         if not new:
             return
-        stale = [n for n in new if n in self._services]
+        stale = [n for n in new if n in self._offered]
         if stale:
             self.server.remove_services(stale)
         self.server.add_services([self._service(n, *found[n]) for n in new])
         for n in new:
-            self._services[n] = found[n][0]
+            self._offered[n] = found[n][0]
         self.get_logger().info(f"offering services {', '.join(sorted(new))}")
 
     def _service(self, name: str, type_name: str, req: str, res: str) -> Service:
@@ -208,9 +214,9 @@ class FoxgloveViewNode(Node):
         for topic, (sub, tap) in self.taps.items():
             channel = self.channels[topic]
             for data in tap.poll(lambda s=sub: _take(s)):
-                channel.log(data, log_time=self.clock.log_time(tap.plan, data))
-        if self.clock.latest_ns != self._sent_time and self.taps:
-            self._sent_time = self.clock.latest_ns
+                channel.log(data, log_time=self.sim_clock.log_time(tap.plan, data))
+        if self.sim_clock.latest_ns != self._sent_time and self.taps:
+            self._sent_time = self.sim_clock.latest_ns
             self.server.broadcast_time(self._sent_time)
         self._status()
 
@@ -351,8 +357,10 @@ def _native(value: Any) -> Any:
     return list(v) if isinstance(v, (tuple,)) or hasattr(v, "tolist") else v
 
 
-class _Listener:
-    """Foxglove parameter requests -> the node (the SDK calls these on its threads)."""
+class _Listener(ServerListener):
+    """Foxglove parameter requests -> the node (the SDK calls these on its threads); the
+    protocol's other callbacks keep ServerListener's defaults (subscriptions are read
+    from Channel.has_sinks in the poll)."""
 
     def __init__(self, node: FoxgloveViewNode) -> None:
         self.node = node
