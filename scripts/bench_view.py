@@ -1,22 +1,28 @@
 #!/usr/bin/env python3
-"""Benchmark: the control loop's rate without and with the Foxglove view and a client.
+"""Benchmark: the control loop's rate with the Foxglove view and a client subscribed to
+different sets of topics, against no subscription and against no view at all.
 
-Each run starts the simulator and the controller (lockstep, NCTF mode holding position,
-as scripts/bench_graph.py) on a private domain, optionally with foxglove_view, and
-optionally a WebSocket client (tests/foxglove_client.py) subscribed to the per-sample
-topics and the timing reports. It prints, per run, the lockstep samples per wall second
-(from the simulator's stage/timing reports), the messages per second the client got per
-topic, and the view process's CPU share. Cases alternate (A B C A B C ...) so that load
-from elsewhere on the machine spreads over all of them.
+One graph (simulator + controller, lockstep, NCTF mode holding position, as
+scripts/bench_graph.py) with foxglove_view, and one WebSocket client
+(tests/foxglove_client.py, the `websockets` package, in a thread of this process, as a
+browser on the same machine would be). The client cycles through topic sets, one window
+of ``--window`` seconds each, ``--cycles`` times, so that load from elsewhere on a
+shared machine spreads over every set alike; each window's rate is the simulator's
+samples per wall second (stage/timing ``samples`` at the window's ends), the CPU time
+the simulator and the controller spent per sample (user + system from /proc: the loop's
+own cost, which other load on a shared machine disturbs less than the rate) and the
+client's received messages per second. A second graph without the view gives the baseline in
+windows of the same length. Printed: median per set and the change against no view.
 
     source scripts/env.sh
-    python scripts/bench_view.py --seconds 15 --runs 3 [--max-rate-hz 100]
+    python scripts/bench_view.py --window 5 --cycles 6 [--max-rate-hz 100]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import statistics
 import sys
 import threading
@@ -25,27 +31,73 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
-sys.path.insert(0, str(ROOT / "scripts"))
 
 import rclpy  # noqa: E402
-from bench_graph import _collect  # noqa: E402
 from foxglove_client import FoxgloveClient  # noqa: E402
 from graph_helpers import Graph  # noqa: E402
+from nctf_msgs.msg import TimingStats  # noqa: E402
+from nctf_msgs.srv import LoadNct, SetControllerMode  # noqa: E402
 
-TOPICS = ("/stage/state", "/stage/current_command", "/controller/state", "/stage/truth",
-          "/stage/timing")
-CASES = ("no view", "view, no client", "view + 1 client")
+SIM = {"stats_every": 50}  # a report every 10 ms of sim time: the rate's resolution
+SETS: dict[str, tuple[str, ...]] = {
+    "no subscription": (),
+    "controller/state": ("/controller/state",),
+    "layout (controller/state + stage/state)": ("/controller/state", "/stage/state"),
+    "all four streams": ("/controller/state", "/stage/state", "/stage/truth",
+                         "/stage/current_command"),
+}
 
 
 def cpu_s(pid: int) -> float:
-    """User + system CPU seconds of a process so far."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def view_url(g: Graph) -> str:
-    import re
+class Probe:
+    """The simulator's sample count, from its stage/timing reports."""
 
+    def __init__(self) -> None:
+        self.node = rclpy.create_node("bench_view")
+        self.samples: int | None = None
+        self.node.create_subscription(TimingStats, "stage/timing", self._on, 100)
+
+    def _on(self, m: TimingStats) -> None:
+        self.samples = int(m.samples)
+
+    def hold_position(self) -> None:
+        for srv, name, req in (
+            (LoadNct, "controller/load_nct",
+             LoadNct.Request(error_m=[1e-3], error_rate_m_s=[0.505], alpha_per_s=505.0)),
+            (SetControllerMode, "controller/set_mode",
+             SetControllerMode.Request(mode="nctf", set_gains=True, kp_a_s_per_m=962.0,
+                                       ki_a_per_m=1.27e5, antiwindup=True)),
+        ):
+            cli = self.node.create_client(srv, name)
+            if not cli.wait_for_service(timeout_sec=20):
+                raise RuntimeError(f"{name} not available")
+            fut = cli.call_async(req)
+            rclpy.spin_until_future_complete(self.node, fut, timeout_sec=10)
+            if not fut.done() or not fut.result().success:
+                raise RuntimeError(f"{name} failed")
+        self.spin(2.0)
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            rclpy.spin_once(self.node, timeout_sec=0.02)
+
+    def window(self, seconds: float, loop_pids: list[int]) -> tuple[float, float]:
+        """(samples per wall second, loop CPU us per sample) over about `seconds`."""
+        self.spin(0.6)  # settle after a change; a fresh report
+        s0, t0, c0 = self.samples, time.monotonic(), sum(cpu_s(p) for p in loop_pids)
+        self.spin(seconds)
+        s1, t1, c1 = self.samples, time.monotonic(), sum(cpu_s(p) for p in loop_pids)
+        if s0 is None or s1 is None or s1 <= s0:
+            return 0.0, 0.0
+        return (s1 - s0) / (t1 - t0), (c1 - c0) / (s1 - s0) * 1e6
+
+
+def view_url(g: Graph) -> str:
     log = next(p.log for p in g.procs if p.spec.key == "view")
     end = time.monotonic() + 30
     while time.monotonic() < end:
@@ -56,72 +108,107 @@ def view_url(g: Graph) -> str:
     raise RuntimeError(f"the view did not say where it serves: {log}")
 
 
-def run(case: str, seconds: float, max_rate_hz: float) -> dict:
-    view = case != "no view"
-    with Graph("auto", nodes=("sim", "controller"), time_mode="lockstep", view=view,
-               view_params={"port": 0, "max_rate_hz": max_rate_hz}) as g:
+def loop_pids(g: Graph) -> list[int]:
+    return [p.pid for p in g.procs if p.spec.key in ("sim", "controller")]
+
+
+def with_view(args: argparse.Namespace) -> dict[str, list[tuple[float, ...]]]:
+    out: dict[str, list[tuple[float, ...]]] = {k: [] for k in SETS}
+    with Graph("auto", nodes=("sim", "controller"), time_mode="lockstep", view=True,
+               sim_params=SIM,
+               view_params={"port": 0, "max_rate_hz": args.max_rate_hz}) as g:
         os.environ["ROS_DOMAIN_ID"] = str(g.domain)
-        client = None
+        view_pid = next(p.pid for p in g.procs if p.spec.key == "view")
+        rclpy.init()
+        probe = Probe()
+        client = FoxgloveClient(view_url(g))
         stop = threading.Event()
-        counts: dict[str, int] = {}
-        if case == "view + 1 client":
-            client = FoxgloveClient(view_url(g))
-            client.until(lambda: set(TOPICS) <= set(client.got.channels), 30, "channels")
-            subs = {client.subscribe(t): t for t in TOPICS}
+        lock = threading.Lock()
 
-            def pump() -> None:
-                while not stop.is_set():
-                    client.pump(0.2)
+        def pump() -> None:
+            while not stop.is_set():
+                with lock:
+                    client.pump(0.05)
+                time.sleep(0.001)
 
+        try:
+            probe.hold_position()
+            client.until(lambda: set(SETS["all four streams"]) <= set(client.got.channels),
+                         30, "channels")
             reader = threading.Thread(target=pump, daemon=True)
             reader.start()
-        view_pid = next((p.pid for p in g.procs if p.spec.key == "view"), None)
-        rclpy.init()
-        node = rclpy.create_node("bench_view")
-        try:
-            t0 = time.monotonic()
-            c0 = cpu_s(view_pid) if view_pid else 0.0
-            n0 = ({t: len(client.got.messages.get(s, [])) for s, t in subs.items()}
-                  if client else {})
-            reports = _collect(node, seconds)
-            wall = time.monotonic() - t0
-            cpu = (cpu_s(view_pid) - c0) / wall if view_pid else 0.0
-            if client:
-                counts = {t: (len(client.got.messages.get(s, [])) - n0[t]) / wall
-                          for s, t in subs.items()}
+            for cycle in range(args.cycles):
+                for name, topics in SETS.items():
+                    with lock:
+                        subs = {client.subscribe(t): t for t in topics}
+                    n0 = sum(len(client.got.messages.get(s, [])) for s in subs)
+                    c0, t0 = cpu_s(view_pid), time.monotonic()
+                    rate, us = probe.window(args.window, loop_pids(g))
+                    wall = time.monotonic() - t0
+                    n1 = sum(len(client.got.messages.get(s, [])) for s in subs)
+                    cpu = (cpu_s(view_pid) - c0) / wall
+                    with lock:
+                        if subs:
+                            client.send_json({"op": "unsubscribe",
+                                              "subscriptionIds": list(subs)})
+                    out[name].append((rate, (n1 - n0) / wall, cpu, us))
+                    print(f"cycle {cycle + 1} {name:<40}: {rate:6.0f} samples/s, loop "
+                          f"{us:5.1f} us/sample, "
+                          f"{(n1 - n0) / wall:5.0f} msg/s to the client, view CPU "
+                          f"{cpu * 100:4.1f}%", flush=True)
         finally:
             stop.set()
-            node.destroy_node()
+            client.close()
+            probe.node.destroy_node()
             rclpy.shutdown()
-            if client is not None:
-                reader.join(5)
-                client.close()
-    rep = reports[2:] or reports
-    rtf = sum(r.real_time_factor for r in rep) / max(1, len(rep))
-    return {"case": case, "samples_s": rtf * 5000, "view_cpu": cpu, "forwarded": counts}
+    return out
+
+
+def without_view(args: argparse.Namespace) -> list[tuple[float, float]]:
+    with Graph("auto", nodes=("sim", "controller"), time_mode="lockstep",
+               sim_params=SIM) as g:
+        os.environ["ROS_DOMAIN_ID"] = str(g.domain)
+        rclpy.init()
+        probe = Probe()
+        try:
+            probe.hold_position()
+            rates = []
+            for cycle in range(args.cycles):
+                rates.append(probe.window(args.window, loop_pids(g)))
+                print(f"cycle {cycle + 1} {'no view':<40}: {rates[-1][0]:6.0f} samples/s, "
+                      f"loop {rates[-1][1]:5.1f} us/sample", flush=True)
+            return rates
+        finally:
+            probe.node.destroy_node()
+            rclpy.shutdown()
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seconds", type=float, default=15.0)
-    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--window", type=float, default=5.0, help="seconds per window")
+    ap.add_argument("--cycles", type=int, default=6)
     ap.add_argument("--max-rate-hz", type=float, default=100.0)
     args = ap.parse_args()
-    results: dict[str, list[dict]] = {c: [] for c in CASES}
-    for i in range(args.runs):
-        for case in CASES:
-            r = run(case, args.seconds, args.max_rate_hz)
-            results[case].append(r)
-            fwd = ", ".join(f"{t} {v:.0f}" for t, v in r["forwarded"].items())
-            print(f"run {i + 1} {case:<16}: {r['samples_s']:6.0f} samples/s"
-                  + (f", view CPU {r['view_cpu'] * 100:.1f}%" if case != "no view" else "")
-                  + (f"; forwarded msg/s: {fwd}" if fwd else ""), flush=True)
-    base = statistics.median(r["samples_s"] for r in results["no view"])
-    print(f"\nmax_rate_hz {args.max_rate_hz:g}, {args.runs} runs of {args.seconds:g} s each:")
-    for case in CASES:
-        med = statistics.median(r["samples_s"] for r in results[case])
-        print(f"  {case:<16}: median {med:6.0f} samples/s ({(med / base - 1) * 100:+.1f}% "
-              f"against no view)")
+    base = without_view(args)
+    viewed = with_view(args)
+    ref = statistics.median(r[0] for r in base)
+    ref_us = statistics.median(r[1] for r in base)
+    idle = viewed["no subscription"]
+    ref2 = statistics.median(r[0] for r in idle)
+    ref2_us = statistics.median(r[3] for r in idle)
+    print(f"\nmax_rate_hz {args.max_rate_hz:g}; medians of {args.cycles} windows of "
+          f"{args.window:g} s; changes against no view / against the view's own "
+          "no-subscription windows:")
+    print(f"  {'no view':<40}: {ref:6.0f} samples/s, loop {ref_us:5.1f} us/sample")
+    for name, rows in viewed.items():
+        rate = statistics.median(r[0] for r in rows)
+        msgs = statistics.median(r[1] for r in rows)
+        cpu = statistics.median(r[2] for r in rows)
+        us = statistics.median(r[3] for r in rows)
+        print(f"  {name:<40}: {rate:6.0f} samples/s ({(rate / ref - 1) * 100:+5.1f}% / "
+              f"{(rate / ref2 - 1) * 100:+5.1f}%), loop {us:5.1f} us/sample "
+              f"({(us / ref_us - 1) * 100:+5.1f}% / {(us / ref2_us - 1) * 100:+5.1f}%), "
+              f"{msgs:4.0f} msg/s forwarded, view CPU {cpu * 100:4.1f}%")
     return 0
 
 

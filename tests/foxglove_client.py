@@ -39,6 +39,7 @@ class Received:
     times: list[int] = field(default_factory=list)
     responses: dict[int, tuple[str, bytes]] = field(default_factory=dict)  # by call id
     failures: dict[int, str] = field(default_factory=dict)  # by call id
+    parameters: dict[str, list[dict[str, Any]]] = field(default_factory=dict)  # by id
 
 
 class FoxgloveClient:
@@ -100,6 +101,8 @@ class FoxgloveClient:
                     g.services[s["name"]] = s
             elif op == "status":
                 g.statuses.append(msg)
+            elif op == "parameterValues":
+                g.parameters[msg.get("id") or ""] = msg["parameters"]
             elif op == "serviceCallFailure":
                 g.failures[msg["callId"]] = msg["message"]
             return

@@ -4,11 +4,10 @@ A graph (simulator, controller, tuner, foxglove_view) on its own domain; the cli
 (tests/foxglove_client.py, the `websockets` package) connects with the foxglove.sdk.v1
 subprotocol (the SDK's name for the Foxglove WebSocket protocol), reads the advertised
 channels and schemas, subscribes to /stage/state and decodes the CDR bytes with rosbags
-from the advertised
-schema. An open-loop run started through the view's service (as Foxglove's Service Call
-panel does) must move the laser position in what the client decodes. Clients that come
-and go, or send garbage, leave the view and the graph running. A recorded bag replayed
-into a view shows up the same way.
+from the advertised schema. An open-loop run started through the view's service (as
+Foxglove's Service Call panel does) must move the laser position in what the client
+decodes. Clients that come and go, or send garbage, leave the view and the graph
+running. A recorded bag replayed into a view shows up the same way.
 """
 
 from __future__ import annotations
@@ -100,6 +99,34 @@ def test_channels_schemas_and_a_run_started_through_the_view_seen_in_decoded_sta
         moved = max(abs(m.position_m - x0) for _t, m in after[len(before):])
         assert moved > 0.1 * abs(res.final_displacement_m) > 0, (moved, res.message)
         assert c.got.times and c.got.times[-1] >= after[-1][0]  # server time: sim time
+
+
+def test_parameters_are_read_and_set_through_the_view_and_a_refusal_keeps_the_value(graph):
+    _g, url = graph
+    kp = "/nctf_controller.kp_a_s_per_m"
+    mass = "/ballscrew_sim.table_mass_kg"
+    coulomb = "/ballscrew_sim.friction.coulomb_nm"
+
+    def values(c: FoxgloveClient, rid: str) -> dict:
+        c.until(lambda: rid in c.got.parameters, 60, f"parameterValues {rid}")
+        return {p["name"]: p.get("value") for p in c.got.parameters[rid]}
+
+    with FoxgloveClient(url) as c:
+        c.until(lambda: c.got.server_info is not None, 10, "serverInfo")
+        c.send_json({"op": "getParameters", "parameterNames": [kp, mass, coulomb],
+                     "id": "get1"})
+        got = values(c, "get1")
+        assert set(got) == {kp, mass, coulomb} and got[mass] > 0, got
+        new_kp = float(got[kp]) + 1.0
+        c.send_json({"op": "setParameters", "id": "set1", "parameters": [
+            {"name": kp, "value": new_kp}, {"name": mass, "value": -3.0}]})
+        after = values(c, "set1")
+        assert after[kp] == new_kp  # set on the controller
+        assert after[mass] == got[mass]  # -3 kg refused by the simulator: unchanged
+        c.send_json({"op": "getParameters", "parameterNames": [], "id": "all"})
+        every = values(c, "all")
+        assert {kp, mass, coulomb, "/nctf_tuner.start_position_m"} <= set(every)
+        assert not any(n.startswith("/foxglove_view.") for n in every)
 
 
 def test_clients_that_come_and_go_or_send_garbage_leave_the_view_and_graph_running(graph):

@@ -124,9 +124,13 @@ class FoxgloveViewNode(Node):
         self._meter = view.RateMeter()
         self._last_status = time.monotonic()
         self._offered: dict[str, str] = {}
+        self._listed: list = []
+        self._listed_services: list = []
+        self._unserved = False
         self._offered_skipped: dict[str, str] = {}
         self._calls = None  # GraphClient, made at the first call
         self._calls_lock = threading.Lock()
+        self._lock = threading.Lock()  # channels and taps: discovery vs the poll thread
         caps = [Capability.Time]
         if p["services"]:
             caps.append(Capability.Services)
@@ -142,12 +146,32 @@ class FoxgloveViewNode(Node):
             f"(max_rate_hz {self.max_rate_hz:g} per stream topic)")
         self.discover()
         self.create_timer(float(p["discovery_period_s"]), self.discover)
-        self.create_timer(1.0 / self.max_rate_hz, self.poll)
+        # The taps are followed and polled by a thread of their own, not by executor
+        # timers: an rclpy timer dispatch cost ~0.8 ms of CPU here at 100 Hz, the
+        # view's largest cost. The executor keeps discovery and parameter services.
+        self._status_period = float(p["status_period_s"])
+        self._running = threading.Event()
+        self._running.set()
+        self._poller = threading.Thread(target=self._poll_loop, name="foxglove_view_poll",
+                                        daemon=True)
+        self._poller.start()
 
     # -- channels ------------------------------------------------------------------------
     def discover(self) -> None:
-        """Advertise the graph's topics (new ones, or one whose type changed)."""
-        topics = self.get_topic_names_and_types()
+        """Advertise the graph's topics (new ones, or one whose type changed); nothing
+        is planned again while the graph's lists are unchanged."""
+        topics = sorted((n, tuple(t)) for n, t in self.get_topic_names_and_types())
+        if topics != self._listed:
+            self._listed = topics
+            with self._lock:
+                self._plan(topics)
+        if self.get_parameter("services").value:
+            services = sorted((n, tuple(t)) for n, t in self.get_service_names_and_types())
+            if services != self._listed_services or self._unserved:
+                self._listed_services = services
+                self._discover_services(services)
+
+    def _plan(self, topics: list[tuple[str, tuple[str, ...]]]) -> None:
         plans, skipped = view.plan_channels(topics, streams=self.streams,
                                             exclude=self.exclude)
         for topic, why in skipped.items():
@@ -168,26 +192,26 @@ class FoxgloveViewNode(Node):
                               data=plan.schema.encode("utf-8")))
             self.get_logger().info(f"advertising {topic} ({plan.type}"
                                    f"{', rate-limited' if plan.stream else ''})")
-        self._discover_services()
 
-    def _discover_services(self) -> None:
-        if not self.get_parameter("services").value:
-            return
+    def _discover_services(self, services: list[tuple[str, tuple[str, ...]]]) -> None:
         # The graph also lists services that only have clients (the tuner's of
-        # recorder/*): offered only where a server answers.
-        served = [(n, t) for n, t in self.get_service_names_and_types()
-                  if self.count_services(n) > 0]
+        # recorder/*): offered only where a server answers, looked at again next time.
+        served, self._unserved = [], False
+        for n, t in services:
+            if n in self._offered:
+                continue
+            if self.count_services(n) > 0:
+                served.append((n, t))
+            elif n.startswith(view.SERVICE_PREFIXES):
+                self._unserved = True
         found, skipped = view.service_plan(served)
         for name, why in skipped.items():
             if self._offered_skipped.get(name) != why:
                 self.get_logger().warning(f"not offering service {name}: {why}")
-        self._offered_skipped = skipped
-        new = [n for n in found if self._offered.get(n) != found[n][0]]
+        self._offered_skipped.update(skipped)
+        new = sorted(found)
         if not new:
             return
-        stale = [n for n in new if n in self._offered]
-        if stale:
-            self.server.remove_services(stale)
         self.server.add_services([self._service(n, *found[n]) for n in new])
         for n in new:
             self._offered[n] = found[n][0]
@@ -203,14 +227,39 @@ class FoxgloveViewNode(Node):
             handler=lambda request, n=name, t=type_name: self._call(n, t, request))
 
     # -- forwarding ----------------------------------------------------------------------
-    def poll(self) -> None:
-        """Follow the clients' subscriptions, then forward what the taps hold."""
+    def _poll_loop(self) -> None:
+        """Follow the clients at 10 Hz; while any topic has one, poll at max_rate_hz.
+        An unwatched view sleeps."""
+        period = 1.0 / self.max_rate_hz
+        next_follow = next_poll = time.monotonic()
+        while self._running.is_set():
+            now = time.monotonic()
+            try:
+                if now >= next_follow:
+                    next_follow = now + 0.1
+                    with self._lock:
+                        self.follow_clients()
+                if self.taps:
+                    with self._lock:
+                        self.poll()
+                    next_poll = max(next_poll + period, now)
+                else:
+                    next_poll = next_follow
+            except Exception as exc:  # the view goes on; the reason is in the log
+                self.get_logger().error(f"poll failed: {exc!r}", throttle_duration_sec=5.0)
+            time.sleep(max(0.0, min(next_poll, next_follow) - time.monotonic()))
+
+    def follow_clients(self) -> None:
+        """Open and close DDS subscriptions as clients subscribe and leave."""
         wanted = [t for t, ch in self.channels.items() if ch.has_sinks()]
         to_open, to_close = view.reconcile(wanted, self.taps)
         for topic in to_close:
             self._close_tap(topic)
         for topic in to_open:
             self._open_tap(topic)
+
+    def poll(self) -> None:
+        """Forward what the taps hold."""
         for topic, (sub, tap) in self.taps.items():
             channel = self.channels[topic]
             for data in tap.poll(lambda s=sub: _take(s)):
@@ -237,7 +286,7 @@ class FoxgloveViewNode(Node):
             self.get_logger().info(f"no client on {topic}: DDS subscription closed")
 
     def _status(self) -> None:
-        period = float(self.get_parameter("status_period_s").value)
+        period = self._status_period
         now = time.monotonic()
         if period <= 0 or now - self._last_status < period:
             return
@@ -309,11 +358,16 @@ class FoxgloveViewNode(Node):
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter as RosParameter
 
+        current = {p.name: p.get_value() for p in self.get_parameters(
+            [p.name for p in params])}
         with self._calls_lock:
             client = self._graph_client()
             for p in params:
-                node, _, pname = p.name.rpartition(".")
+                node, _, pname = p.name.partition(".")  # node names have no dots
                 value = p.get_value()
+                if isinstance(current.get(p.name), float) and isinstance(value, int) \
+                        and not isinstance(value, bool):
+                    value = float(value)  # JSON's 960 for a double parameter
                 res = client.call(SetParameters, f"{node}/set_parameters",
                                   SetParameters.Request(parameters=[
                                       RosParameter(pname, value=value).to_parameter_msg()]),
@@ -325,6 +379,8 @@ class FoxgloveViewNode(Node):
         return self.get_parameters([p.name for p in params])
 
     def close(self) -> None:
+        self._running.clear()
+        self._poller.join(timeout=5.0)
         self.server.stop()
         if self._calls is not None:
             self._calls.close()
@@ -340,7 +396,7 @@ def _take(sub: Any) -> bytes | None:
 def _by_node(names: list[str]) -> dict[str, list[str]]:
     out: dict[str, list[str]] = {}
     for n in names:
-        node, _, pname = n.rpartition(".")
+        node, _, pname = n.partition(".")  # node names have no dots, parameters may
         if node.startswith("/") and pname:
             out.setdefault(node, []).append(pname)
     return out

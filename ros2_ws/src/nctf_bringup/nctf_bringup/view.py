@@ -24,6 +24,7 @@ from .bag.writer import cdr_stamp_ns
 __all__ = [
     "DEFAULT_EXCLUDE",
     "DEFAULT_STREAMS",
+    "SERVICE_PREFIXES",
     "ChannelPlan",
     "SimClock",
     "Tap",
@@ -153,10 +154,14 @@ class RateMeter:
         return out
 
 
+SERVICE_PREFIXES: tuple[str, ...] = ("/tuner/", "/stage/", "/controller/", "/recorder/")
+"""The graph's own services, offered to Foxglove."""
+
+
 def service_plan(
     services: Iterable[tuple[str, Sequence[str]]],
     *,
-    prefixes: Iterable[str] = ("/tuner/", "/stage/", "/controller/", "/recorder/"),
+    prefixes: Iterable[str] = SERVICE_PREFIXES,
     search: Sequence[str] = (),
 ) -> tuple[dict[str, tuple[str, str, str]], dict[str, str]]:
     """Services the view offers to Foxglove's Service Call panel: name -> (type,
