@@ -80,21 +80,25 @@ def split(direction: str, *items: tuple[float, Any]) -> fl.SplitContainer:
 
 
 def build() -> fl.Layout:
+    # Every panel reads /controller/state only: it is published after the command, off
+    # the loop's round trip, and a view reading it cost the lockstep rate +2% (within
+    # the noise), where adding /stage/state cost -27% (docs/foxglove.md).
     limit = "$current_limit_a"
+    zero = "/controller/state.command_a.@mul(0)"
     left = split(
         "column",
         (1, time_plot("Position and target [mm]", "mm", [
-            series("/stage/state.position_m.@mul(1000)", "laser position x", 0),
+            series("/controller/state.position_m.@mul(1000)", "laser position x", 0),
             series("/controller/state.reference_m.@mul(1000)", "target r", 1, dashed=True),
         ])),
         (1, time_plot("Error e = r - x [nm]", "nm", [
             series("/controller/state.error_m.@mul(1000000000)", "error", 0),
         ])),
-        (1, time_plot("Current [A] and its limit", "A", [
-            series("/stage/state.current_a", "applied current", 0),
-            series("/controller/state.command_a", "command", 3),
-            series(f"/stage/state.current_a.@mul(0).@add({limit})", "+limit", 1, dashed=True),
-            series(f"/stage/state.current_a.@mul(0).@sub({limit})", "-limit", 1, dashed=True),
+        (1, time_plot("Current command [A] and its limit", "A", [
+            series("/controller/state.command_a", "current command", 0),
+            series("/controller/state.u_a", "u before the limit", 3, dashed=True),
+            series(f"{zero}.@add({limit})", "+limit", 1, dashed=True),
+            series(f"{zero}.@sub({limit})", "-limit", 1, dashed=True),
         ])),
     )
     right = split(

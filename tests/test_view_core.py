@@ -143,8 +143,10 @@ def test_the_layout_is_current_and_every_path_in_it_names_a_real_field():
     text = json.dumps(layout["configById"])
     paths = set(re.findall(r'"(/[a-z_/]+(?:\.[a-z_]+)+)', text))
     topics = set(re.findall(r'"topicPath": "(/[a-z_/]+)"', text))
-    assert {"/stage/state.position_m", "/controller/state.error_m",
-            "/controller/state.nct_rate_m_s", "/stage/state.current_a"} <= paths
+    assert {"/controller/state.position_m", "/controller/state.error_m",
+            "/controller/state.nct_rate_m_s", "/controller/state.command_a"} <= paths
+    # per-sample topics: only /controller/state, the one off the loop's round trip
+    assert {p.split(".")[0] for p in paths} == {"/controller/state"}
     for path in paths:
         topic, field = path.split(".")[:2]
         assert field in _fields(DEFAULT_TOPICS[topic].type), path

@@ -29,6 +29,7 @@ import importlib
 import sys
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
 import foxglove
@@ -69,6 +70,8 @@ _PARAMS: dict[str, tuple[Any, str]] = {
     "service_timeout_s": (600.0, "longest wait for a service call's answer"),
     "message_backlog": (1024, "messages buffered per client before the oldest is dropped"),
     "status_period_s": (10.0, "how often the forwarded rates are logged (0: never)"),
+    "idle_priority": (True, "run every thread of the view at SCHED_IDLE, so that its "
+                            "DDS, poll and WebSocket threads never preempt the loop"),
 }
 
 
@@ -96,8 +99,8 @@ def service_class(type_name: str) -> Any:
 
 
 class FoxgloveViewNode(Node):
-    """Wiring only: graph listing -> channels; client subscriptions -> DDS taps; a timer
-    -> Channel.log of the taps' bytes; Foxglove service calls -> graph service calls."""
+    """Wiring only: graph listing -> channels; client subscriptions -> DDS taps; a poll
+    thread -> Channel.log of the taps' bytes; Foxglove service calls -> graph calls."""
 
     def __init__(self) -> None:
         super().__init__("foxglove_view")
@@ -136,25 +139,33 @@ class FoxgloveViewNode(Node):
             caps.append(Capability.Services)
         if p["parameters"]:
             caps.append(Capability.Parameters)
-        self.server = foxglove.start_server(
-            name="nctf_stage", host=str(p["host"]), port=int(p["port"]),
-            capabilities=caps, supported_encodings=["cdr"],
-            server_listener=_Listener(self),
-            message_backlog_size=int(p["message_backlog"]))
+        try:
+            self.server = foxglove.start_server(
+                name="nctf_stage", host=str(p["host"]), port=int(p["port"]),
+                capabilities=caps, supported_encodings=["cdr"],
+                server_listener=_Listener(self),
+                message_backlog_size=int(p["message_backlog"]))
+        except Exception as exc:  # the SDK raises its own error types
+            self._taps_node.destroy_node()
+            raise ServeError(f"cannot serve on {p['host']}:{p['port']}: {exc}") from exc
         self.get_logger().info(
             f"Foxglove WebSocket server on ws://{p['host']}:{self.server.port} "
             f"(max_rate_hz {self.max_rate_hz:g} per stream topic)")
         self.discover()
         self.create_timer(float(p["discovery_period_s"]), self.discover)
         # The taps are followed and polled by a thread of their own, not by executor
-        # timers: an rclpy timer dispatch cost ~0.8 ms of CPU here at 100 Hz, the
-        # view's largest cost. The executor keeps discovery and parameter services.
+        # timers: with timers the view took about 10% of a core for one subscribed
+        # stream, with the thread 6.5% (the rest is DDS receiving the 5 kHz samples).
+        # The executor keeps discovery and the parameter services.
         self._status_period = float(p["status_period_s"])
         self._running = threading.Event()
         self._running.set()
         self._poller = threading.Thread(target=self._poll_loop, name="foxglove_view_poll",
                                         daemon=True)
         self._poller.start()
+        if p["idle_priority"]:
+            n = idle_priority()
+            self.get_logger().info(f"{n} threads at idle priority (SCHED_IDLE)")
 
     # -- channels ------------------------------------------------------------------------
     def discover(self) -> None:
@@ -387,6 +398,31 @@ class FoxgloveViewNode(Node):
         self._taps_node.destroy_node()
 
 
+def idle_priority() -> int:
+    """Put every thread of this process at SCHED_IDLE; returns how many.
+
+    Why: on the two-core machine a reader of /stage/state wakes at 5 kHz, and every
+    wake-up preempted the simulator or the controller in the middle of a lockstep round
+    trip (the rate halved with /stage/state subscribed). An idle-priority thread runs
+    only on a core nobody else wants, so the loop keeps its cores; the view then
+    forwards less when the machine is busy, never slows the stage. Threads started later
+    (a service call's participant) inherit it from the thread that starts them."""
+    import os
+
+    n = 0
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setscheduler(int(tid), os.SCHED_IDLE, os.sched_param(0))
+            n += 1
+        except (OSError, AttributeError):
+            continue
+    return n
+
+
+class ServeError(RuntimeError):
+    """The WebSocket server could not start (address in use, bad host)."""
+
+
 def _take(sub: Any) -> bytes | None:
     with sub.handle:
         got = sub.handle.take_message(sub.msg_type, True)
@@ -438,14 +474,46 @@ class _Listener(ServerListener):
             return []
 
 
+def udp_only_transport(env: dict[str, str]) -> str:
+    """Give this process Fast DDS over UDP on 127.0.0.1 only (the project's loopback
+    profile, docs/security.md), unless NCTF_VIEW_TRANSPORT=default; returns what it did.
+
+    Why: over shared memory a writer's sample stays referenced in its segment until
+    every reader's process has taken it in, so a view that falls behind (it runs at idle
+    priority, on a busy machine) held back the simulator's and the controller's writers:
+    with /stage/state subscribed the lockstep rate halved. Over UDP a reader that falls
+    behind loses datagrams in its own socket; the writer's send never waits. The graph's
+    nodes talk to it over 127.0.0.1 whatever their own mode (docs/security.md)."""
+    if env.get("NCTF_VIEW_TRANSPORT", "udp") != "udp":
+        return "the process's own DDS transports (NCTF_VIEW_TRANSPORT)"
+    if env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
+        return f"the default transports of {env['RMW_IMPLEMENTATION']}"
+    from ament_index_python.packages import get_package_share_directory
+
+    profile = Path(get_package_share_directory("nctf_bringup")) / "config" / \
+        "fastdds_loopback_udp.xml"
+    if not profile.is_file():
+        return f"the default transports ({profile} is missing)"
+    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"  # rmw reads the profile's only so
+    return "UDP on 127.0.0.1 only (no shared memory)"
+
+
 def main(argv: list[str] | None = None) -> int:
+    import os
+
+    transport = udp_only_transport(os.environ)  # before rclpy.init makes the participant
     rclpy.init(args=argv if argv is not None else sys.argv)
     node = None
     try:
         node = FoxgloveViewNode()
+        node.get_logger().info(f"DDS: {transport}")
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
+    except ServeError as exc:
+        print(f"foxglove_view: {exc}", file=sys.stderr)
+        return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
