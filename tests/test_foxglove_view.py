@@ -199,3 +199,21 @@ def test_a_replayed_bag_shows_up_in_the_view_with_its_sim_times(tmp_path):
     assert idx == sorted(idx)
     assert all(t == m.sample_index * 200_000 for t, m in got)  # the bag's sim times
     assert phases == ["start", "stop"], phases
+
+
+def test_a_port_in_use_stops_the_view_with_a_clear_error(tmp_path):
+    import socket
+
+    from graph_helpers import domain_id, ros_env
+
+    with socket.socket() as taken, domain_id() as dom:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        run = subprocess.run(
+            ["timeout", "-s", "KILL", "60", str(LIB / "foxglove_view"), "--ros-args",
+             "-p", f"port:={port}"],
+            env=ros_env(domain=dom, ros_home=tmp_path), capture_output=True, text=True,
+            timeout=70, start_new_session=True, stdin=subprocess.DEVNULL)
+    assert run.returncode == 2, run.stderr[-2000:]
+    assert f"foxglove_view: cannot serve on 127.0.0.1:{port}" in run.stderr, run.stderr
