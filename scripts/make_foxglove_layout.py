@@ -81,8 +81,8 @@ def split(direction: str, *items: tuple[float, Any]) -> fl.SplitContainer:
 
 def build() -> fl.Layout:
     # Every panel reads /controller/state only: it is published after the command, off
-    # the loop's round trip, and a view reading it cost the lockstep rate +2% (within
-    # the noise), where adding /stage/state cost -27% (docs/foxglove.md).
+    # the loop's round trip; a client reading it changed the lockstep rate by +2% and
+    # -7% in two runs, adding /stage/state by -27% and -12% (docs/foxglove.md).
     limit = "$current_limit_a"
     zero = "/controller/state.command_a.@mul(0)"
     left = split(
