@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Bring the NCTF stage graph up and down with one command, no ROS 2 distro needed.
 
-    ./scripts/graph.py up [--record] [--time-mode lockstep|realtime] [--seed N]
+    ./scripts/graph.py up [--record] [--view] [--time-mode lockstep|realtime] [--seed N]
                           [--params FILE ...] [--domain-id D] [--separate]
                           [--nodes stage,tuner | sim,controller,tuner,recorder]
     ./scripts/graph.py status
@@ -120,6 +120,7 @@ NODES: tuple[NodeSpec, ...] = (
               "/tuner/run_full_tuning")),
     NodeSpec("recorder", "nctf_bringup", "recorder_node", "nctf_recorder",
              _RECORDER_SERVICES, optional=True),
+    NodeSpec("view", "nctf_bringup", "foxglove_view", "foxglove_view", (), optional=True),
 )
 NODE_BY_KEY = {n.key: n for n in NODES}
 DEFAULT_KEYS = ("stage", "tuner")
@@ -363,6 +364,8 @@ class Graph:
         run_dir: Path | None = None,
         nodes: Sequence[str] = DEFAULT_KEYS,
         record: bool = False,
+        view: bool = False,
+        view_params: Mapping[str, object] | None = None,
         time_mode: str | None = None,
         seed: int | None = None,
         params_files: Sequence[Path] = (),
@@ -380,6 +383,7 @@ class Graph:
         # the composed stage holds a recorder already
         keys = list(nodes) + (["recorder"] if record and "recorder" not in nodes
                               and "stage" not in nodes else [])
+        keys += ["view"] if view and "view" not in keys else []
         unknown = [k for k in keys if k not in NODE_BY_KEY]
         if unknown:
             raise GraphError(f"unknown node(s) {unknown}; known: {list(NODE_BY_KEY)}")
@@ -389,6 +393,7 @@ class Graph:
         self.time_mode, self.seed = time_mode, seed
         self.params_files = [Path(p).resolve() for p in params_files]
         self.sim_params = dict(sim_params or {})
+        self.view_params = dict(view_params or {})  # the Foxglove view's, e.g. port
         self.discovery = resolve_discovery(discovery)
         self.ready_timeout_s = ready_timeout_s
         self.extra_env = dict(extra_env or {})
@@ -423,6 +428,9 @@ class Graph:
             if self.seed is not None:
                 sim["seed"] = int(self.seed)
             for name, value in sim.items():
+                ros_args += ["-p", f"{name}:={_param_text(value)}"]
+        if spec.key == "view":
+            for name, value in self.view_params.items():
                 ros_args += ["-p", f"{name}:={_param_text(value)}"]
         if spec.key == "controller" and self.time_mode is not None:
             ros_args += ["-p", f"time_mode:={self.time_mode}"]  # the stage's, told
@@ -653,7 +661,9 @@ def cmd_up(args: argparse.Namespace) -> int:
     keys = (args.nodes.split(",") if args.nodes else
             list(SEPARATE_KEYS if args.separate else DEFAULT_KEYS))
     g = Graph(args.domain_id, install=Path(args.install), run_dir=run_dir, nodes=keys,
-              record=args.record, time_mode=args.time_mode, seed=args.seed,
+              record=args.record, view=args.view,
+              view_params={"port": args.view_port} if args.view_port is not None else None,
+              time_mode=args.time_mode, seed=args.seed,
               params_files=args.params, discovery=args.discovery,
               ready_timeout_s=args.timeout, log=print)
     state_file = run_dir / "graph.json"
@@ -748,6 +758,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="also start the recorder node (composed: it is in the stage)")
     up.add_argument("--separate", action="store_true",
                     help="simulator and controller as processes of their own")
+    up.add_argument("--view", action="store_true",
+                    help="also start the Foxglove live view (ws://127.0.0.1:8765)")
+    up.add_argument("--view-port", type=int, default=None,
+                    help="the view's WebSocket port (default 8765)")
     up.add_argument("--nodes", help=f"comma-separated subset of {','.join(NODE_BY_KEY)}")
     up.add_argument("--time-mode", choices=("lockstep", "realtime"))
     up.add_argument("--seed", type=int, help="the simulator's noise seed")

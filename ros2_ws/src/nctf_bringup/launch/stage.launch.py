@@ -2,6 +2,7 @@
 
     ros2 launch nctf_bringup stage.launch.py
     ros2 launch nctf_bringup stage.launch.py time_mode:=realtime seed:=3 record:=true
+    ros2 launch nctf_bringup stage.launch.py view:=true     # + Foxglove on ws://127.0.0.1:8765
     ros2 launch nctf_bringup stage.launch.py params_file:=/path/to/overrides.yaml
     ros2 launch nctf_bringup stage.launch.py composed:=false
 
@@ -34,6 +35,8 @@ ARGS = {
     "composed": ("true", "simulator, controller and recorder in one process"),
     "record": ("false", "separate processes: also start the recorder node (composed: the "
                "recorder is always in the stage process)"),
+    "view": ("false", "also start the Foxglove live view (foxglove_view, docs/foxglove.md)"),
+    "view_port": ("8765", "the view's WebSocket port (on 127.0.0.1; docs/security.md)"),
     "params_file": ("", "extra ROS parameter YAML for every node, applied last"),
     "stage_params": ("", "stage parameter YAML; '': config/stage_table1.yaml"),
     "controller_params": ("", "controller parameter YAML; '': config/controller.yaml"),
@@ -68,7 +71,20 @@ def _nodes(context):
                                  *files("controller_params", "controller.yaml"),
                                  {"time_mode": arg("time_mode"), **seed}],
                      output="screen", ros_arguments=ros_args)
-        return [stage, tuner]
+        nodes = [stage, tuner]
+    else:
+        nodes = _separate(files, arg, seed, ros_args) + [tuner]
+    if arg("view").lower() in ("true", "1", "yes"):
+        nodes.append(Node(package="nctf_bringup", executable="foxglove_view",
+                          name="foxglove_view",
+                          parameters=[*([arg("params_file")] if arg("params_file") else []),
+                                      {"port": int(arg("view_port"))}],
+                          output="screen", ros_arguments=ros_args))
+    return nodes
+
+
+def _separate(files, arg, seed: dict, ros_args: list[str]) -> list:
+    """Simulator, controller (and with record:=true the recorder) as processes apart."""
     nodes = [
         Node(package="ballscrew_sim", executable="sim_node", name="ballscrew_sim",
              parameters=[*files("stage_params", "stage_table1.yaml"),
@@ -78,7 +94,6 @@ def _nodes(context):
              parameters=[*files("controller_params", "controller.yaml"),
                          {"time_mode": arg("time_mode")}],
              output="screen", ros_arguments=ros_args),
-        tuner,
     ]
     if arg("record").lower() in ("true", "1", "yes"):
         nodes.append(Node(package="nctf_bringup", executable="recorder_node",
