@@ -15,6 +15,7 @@
     ./scripts/nctf_cli.py staircase [--step-nm 5 --n-steps 6 --dwell-s 0.2]
     ./scripts/nctf_cli.py warm-up [--amplitude-mm 20 --frequency-hz 0.6 --duration-s 40]
     ./scripts/nctf_cli.py tune [--stability --steps --resolution]
+    ./scripts/nctf_cli.py cancel                  # stop the running tuner experiment
     ./scripts/nctf_cli.py record start [--bag DIR] [--topics /stage/state ...] | record stop
 
 Each command calls one service of the graph with a deadline (--timeout), prints
@@ -23,7 +24,9 @@ every value, --json the whole response as JSON). Units are SI except where the o
 says otherwise (--position-mm, --height-um, --step-nm: the units the paper uses for
 them); fields left out are sent as 0 or empty, which the tuner reads as "its default".
 Exit codes: 0 success, 1 the service answered success=false, 2 the graph is not up (the
-service is not there), 3 no answer within the deadline.
+service is not there), 3 no answer within the deadline, 130 interrupted (Ctrl-C).
+Ctrl-C during a tuner experiment cancels it (tuner/cancel: controller idle, table at rest
+at 0 A) and says what the tuner answered; a second Ctrl-C leaves without waiting.
 
 The domain is --domain-id, else $ROS_DOMAIN_ID, else graph.py's default, so a graph
 started with `./scripts/graph.py up` is found without options. Any python3 runs this
@@ -136,21 +139,13 @@ class Client:
               file=sys.stderr)
         return SystemExit(2)
 
-    def call(self, srv_type, name: str, request, timeout_s: float, progress: bool = False):
+    def call(self, srv_type, name: str, request, timeout_s: float):
         probe = self.node.create_client(srv_type, name)
         try:
             if not probe.wait_for_service(timeout_sec=self.args.wait):
                 raise self.not_up(f"no service {name} after {self.args.wait:g} s")
         finally:
             self.node.destroy_client(probe)
-        if progress:
-            from nctf_msgs.msg import Progress
-
-            def show(m: Progress) -> None:
-                print(f"  [{m.experiment} {m.fraction * 100:3.0f}%] {m.message}",
-                      file=sys.stderr, flush=True)
-
-            self.gc.subscribe(Progress, TUNER_PROGRESS, show, 10)
         try:
             return self.gc.call(srv_type, name, request, timeout_s)
         except TimeoutError:
@@ -296,10 +291,77 @@ def cmd_friction(c: Client, args) -> int:
                                  args.timeout or 10), args)
 
 
+class ExperimentWatch:
+    """The tuner's progress lines for one experiment: printed (unless --quiet), and
+    whether it was seen to start and to end, so that Ctrl-C cancels only what this call
+    started."""
+
+    def __init__(self, gc, experiment: str, show: bool) -> None:
+        from nctf_msgs.msg import Progress
+
+        self.experiment, self.show = experiment, show
+        self.started = self.ended = False
+        gc.subscribe(Progress, TUNER_PROGRESS, self._on_progress, 10)
+
+    def _on_progress(self, m) -> None:
+        if self.show:
+            print(f"  [{m.experiment} {m.fraction * 100:3.0f}%] {m.message}",
+                  file=sys.stderr, flush=True)
+        if m.experiment != self.experiment:
+            return
+        if m.fraction >= 1.0:
+            self.ended = True
+        else:  # "started" or a later line: a subscription matched late misses the first
+            self.started = True
+
+
 def _tuner(c: Client, args, srv_name: str, srv_type, req, default_timeout: float) -> int:
-    res = c.call(srv_type, f"/tuner/{srv_name}", req, args.timeout or default_timeout,
-                 progress=not args.quiet)
+    watch = ExperimentWatch(c.gc, srv_name, show=not args.quiet)
+    try:
+        res = c.call(srv_type, f"/tuner/{srv_name}", req, args.timeout or default_timeout)
+    except KeyboardInterrupt:
+        return _cancel_on_interrupt(args, srv_name, watch)
     return print_response(res, args)
+
+
+def _cancel_on_interrupt(args, srv_name: str, watch: ExperimentWatch,
+                         listen_s: float = 5.0) -> int:
+    """Ctrl-C during a tuner call: cancel the experiment if this call started it (seen
+    on tuner/progress, now or within listen_s), from a new participant (SIGINT shut the
+    call's one down). Returns 130, the exit status of an interrupted command."""
+    from nctf_bringup.client import GraphClient
+    from std_srvs.srv import Trigger
+
+    print(f"interrupted: cancelling tuner/{srv_name} (tuner/cancel)", file=sys.stderr,
+          flush=True)
+    gc = GraphClient(args.domain_id, f"_nctf_cli_{os.getpid()}_cancel")
+    try:
+        if not (watch.started or watch.ended):
+            watch = ExperimentWatch(gc, srv_name, show=False)
+            end = time.monotonic() + listen_s
+            while not (watch.started or watch.ended) and time.monotonic() < end:
+                gc.executor.spin_once(timeout_sec=0.1)
+        if watch.ended or not watch.started:
+            print(f"interrupted: tuner/{srv_name} was not seen running; nothing cancelled "
+                  "(if it runs, stop it with ./scripts/nctf_cli.py cancel)", file=sys.stderr)
+            return 130
+        res = gc.call(Trigger, "/tuner/cancel", Trigger.Request(), 120.0)
+        word = "cancelled" if res.success else "not cancelled"
+        print(f"interrupted, {word}: {res.message}", file=sys.stderr)
+        return 130
+    except TimeoutError as exc:
+        print(f"interrupted: tuner/cancel gave no answer ({exc}); tuner/{srv_name} may still "
+              "be running", file=sys.stderr)
+        return 130
+    finally:
+        gc.close()
+
+
+def cmd_cancel(c: Client, args) -> int:
+    from std_srvs.srv import Trigger
+
+    return print_response(c.call(Trigger, "/tuner/cancel", Trigger.Request(),
+                                 args.timeout or 120), args)
 
 
 def cmd_open_loop(c: Client, args) -> int:
@@ -493,6 +555,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--margin", type=float, default=0.0)
     s.add_argument("--step-heights-um", type=float, nargs="*", default=[])
     s.add_argument("--output-dir", default="")
+    sub.add_parser("cancel", help="tuner/cancel: stop the running experiment (idle, at rest)")
     s = sub.add_parser("record", help="recorder/start, recorder/stop")
     s.add_argument("action", choices=("start", "stop"))
     s.add_argument("--bag", default="", help="bag folder; '': the recorder's default")
@@ -505,7 +568,7 @@ COMMANDS = {
     "friction": cmd_friction, "open-loop": cmd_open_loop, "kpu": cmd_kpu,
     "design": cmd_design, "stability": cmd_stability, "step": cmd_step,
     "staircase": cmd_staircase, "warm-up": cmd_warm_up, "tune": cmd_tune,
-    "record": cmd_record,
+    "record": cmd_record, "cancel": cmd_cancel,
 }
 
 
@@ -524,8 +587,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return COMMANDS[args.command](c, args)
     except KeyboardInterrupt:
-        print("interrupted (a tuner experiment that was started keeps running)",
-              file=sys.stderr)
+        print("interrupted", file=sys.stderr)
         return 130
     finally:
         c.close()

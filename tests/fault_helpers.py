@@ -52,7 +52,7 @@ def tuner_call(g, client, srv, name: str, request, timeout_s: float) -> tuple[bo
     if res is not None:
         return res.success, res.message
     message = tuner_reports(g, experiment)[before]
-    return " refused or failed: " not in message, message
+    return message.startswith(f"{experiment} done"), message  # else refused, failed, cancelled
 
 
 def kill(g, key: str) -> None:

@@ -38,6 +38,26 @@ class StageError(RuntimeError):
     """The stage or controller refused, or did not answer in time."""
 
 
+class CancelledError(StageError):
+    """The experiment was cancelled (tuner/cancel): raised between and during runs;
+    `where` says at which point ("during run ... after 1200 of 5000 samples")."""
+
+    def __init__(self, where: str) -> None:
+        super().__init__(f"cancelled {where}")
+        self.where = where
+
+
+REST_CHECK_S = 0.5
+"""Stage time the idle controller records after a cancel, to see the table at rest at
+0 A: from full speed (145 mm/s) at 0 A the table coasts about 15 mm and stops on
+friction in about 0.5 s (in-process plant), so one or two such records."""
+REST_CHECKS = 6
+"""At most this many such records (3 s of stage time) before the cancel reports that the
+table did not stop."""
+REST_TOLERANCE_M = 1e-6
+"""Movement over the last tenth of that check below which the table counts as at rest."""
+
+
 def _plain(obj: Any) -> Any:
     """YAML-safe copy: numpy scalars/arrays to Python, tuples to lists."""
     if isinstance(obj, dict):
@@ -85,6 +105,14 @@ class RosStage:
         self._group_id = ""  # its marker's run_id
         # samples of the group's runs so far, and how many the controller missed (realtime)
         self.samples_run = self.missed_samples = 0
+        self.cancel = threading.Event()
+        """Set by tuner/cancel; runs check it before they start and while they go."""
+
+    def check_cancelled(self, where: str) -> None:
+        """Raise CancelledError if tuner/cancel asked to stop: called between and during runs,
+        so a long experiment stops within one poll of the controller (20 ms)."""
+        if self.cancel.is_set():
+            raise CancelledError(where)
 
     def _call(self, client, request, timeout_s: float | None = None):
         timeout_s = self.timeout_s if timeout_s is None else timeout_s
@@ -115,6 +143,7 @@ class RosStage:
 
     # -- Stage interface ------------------------------------------------------------
     def move_to_rest(self, x_m: float, cold: bool = False) -> None:
+        self.check_cancelled("before a stage reset")
         res = self._call(self._reset, ResetStage.Request(position_m=float(x_m), hold=True,
                                                          reset_friction_state=bool(cold)))
         self._pos = res.laser_position_m
@@ -125,9 +154,17 @@ class RosStage:
         return self._pos
 
     def set_friction(self, condition: str) -> None:
+        self.check_cancelled("before a friction change")
         self._call(self._friction, SetFrictionCondition.Request(condition=condition))
 
     def run(self, setup: ControlSetup, reference_m: np.ndarray) -> RunRecord:
+        self.check_cancelled("before a run")
+        return self._run(setup, reference_m, cancellable=True)
+
+    def _run(self, setup: ControlSetup, reference_m: np.ndarray,
+             cancellable: bool) -> RunRecord:
+        """One run (Stage.run); `cancellable`: stop waiting for it once tuner/cancel asks
+        (the run goes on until the controller is set idle: stop_at_rest)."""
         ref = np.asarray(reference_m, dtype=float)
         if ref.ndim != 1 or ref.size == 0 or not np.all(np.isfinite(ref)):
             raise ValueError("reference must be a non-empty 1-D array of finite positions")
@@ -166,6 +203,9 @@ class RosStage:
             if time.monotonic() > deadline:
                 raise StageError(
                     f"run {run_id} did not finish in time: is the simulator running?")
+            if cancellable:
+                self.check_cancelled(f"during run {run_id} after {res.samples_done} of "
+                                     f"{ref.size} samples")
             time.sleep(0.02)
         rec = RunRecord(
             t_s=np.asarray(res.time_s), laser_m=np.asarray(res.position_m),
@@ -185,6 +225,7 @@ class RosStage:
                              f"{rec.fault or 'stage restarted'}")
         if hold_at is not None:
             self._wait_held(hold_at)
+            self._next_index = hold_at  # a next run without a reset starts where it holds
         self._pos = float(rec.laser_m[-1])
         self._last_index = rec.start_index + rec.t_s.size
         return rec
@@ -202,6 +243,43 @@ class RosStage:
                 raise StageError(f"the stage did not reach sample {index} after the run "
                                  f"(at {res.sample_index}): simulator stalled?")
             time.sleep(0.002)
+
+    def stop_at_rest(self) -> RunRecord:
+        """After a cancel, with the controller already idle (its run aborted): stop the
+        lockstep stage where it is, then record REST_CHECK_S of stage time with the idle
+        controller (a run of its own, as any other), so the table is seen at rest at 0 A.
+        Lockstep: the stage holds after it. Realtime: it runs on, at rest, at 0 A."""
+        if self._held:
+            self._next_index = self._stop_soon()
+        n = round(REST_CHECK_S / SAMPLE_PERIOD_S)
+        for _ in range(REST_CHECKS):
+            rec = self._run(ControlSetup("idle"), np.full(n, 0.0), cancellable=False)
+            moved = float(np.ptp(rec.laser_m[-n // 10:]))
+            if rec.current_a[-1] == 0.0 and moved <= REST_TOLERANCE_M:
+                return rec
+        raise StageError(f"the stage did not come to rest at 0 A after the cancel: "
+                         f"{rec.current_a[-1]:g} A, {moved * 1e9:.0f} nm in the last "
+                         f"{REST_CHECK_S * 100:g} ms of {REST_CHECKS * REST_CHECK_S:g} s")
+
+    def _stop_soon(self) -> int:
+        """Hold a lockstep stage that runs to the end of a cancelled run a few samples
+        from now (stage/run_until to an index not yet reached replaces the hold index);
+        return the index it holds at."""
+        ahead = 50  # 10 ms of stage time; asked again if the stage got there first
+        for _ in range(20):
+            now = self._call(self._run_until, RunUntil.Request(until_index=0)).sample_index
+            until = now + ahead
+            res = self._call(self._run_until, RunUntil.Request(until_index=until))
+            if res.sample_index < until:
+                self._wait_held(until)
+                return until
+            ahead *= 2
+        raise StageError("the stage did not stop after the cancel (stage/run_until)")
+
+    @property
+    def held(self) -> bool:
+        """Lockstep: the stage is held (between runs, or after a cancel)."""
+        return self._held
 
     def release(self) -> None:
         """Let a stage held between runs go on (the end of an experiment): in lockstep the

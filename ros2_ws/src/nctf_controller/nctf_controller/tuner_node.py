@@ -6,6 +6,12 @@ the other callbacks (client responses, other services) run on the remaining thre
 MultiThreadedExecutor, so a long experiment never blocks the node. One experiment at a
 time: a second request is refused with the name of the one running. Every result is
 returned, saved as YAML under `results_dir`, logged, and marked in the bag.
+
+tuner/cancel (std_srvs/Trigger) stops the running experiment: the stage checks for it
+before each reset and run and every 20 ms while a run goes, the experiment's call is
+answered "<name> cancelled ..." (success false), the controller is set idle and the
+table recorded at rest at 0 A (lockstep: held there), and cancel answers once the tuner
+is free for the next call.
 """
 
 from __future__ import annotations
@@ -36,9 +42,10 @@ from nctf_msgs.srv import (
     StopRecording,
 )
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
+from std_srvs.srv import Trigger
 
 from . import experiments as ex
 from .design import Compensator, design_compensators, zeta_prac
@@ -50,8 +57,8 @@ from .procedure import (
     step_duration_s,
     summarise,
 )
-from .ros_stage import RosStage, StageError, to_yaml
-from .stage import ControlSetup
+from .ros_stage import CancelledError, RosStage, StageError, to_yaml
+from .stage import ControlSetup, RunRecord
 
 NODE_NAME = "nctf_tuner"
 T = SAMPLE_PERIOD_S
@@ -63,6 +70,11 @@ PARAMS = {
     "travel_max_m": (55e-3, "upper travel limit that targets must respect (m)"),
     "start_position_m": (5e-3, "where experiments start from rest (m)"),
 }
+
+
+CANCEL_WAIT_S = 60.0
+"""How long tuner/cancel waits for the experiment to stop (the controller set idle, the
+table seen at rest: seconds) before it answers that it is still stopping."""
 
 
 def _finite(name: str, v: float, lo: float = -math.inf, hi: float = math.inf) -> float:
@@ -103,6 +115,8 @@ class TunerNode(Node):
                                             callback_group=self._client_group)
         self._busy = threading.Lock()
         self._running = ""
+        self._cancel_lock = threading.Lock()  # _running and the stage's cancel event
+        self._outcome: tuple[str, bool, str] = ("", False, "")  # name, cancelled, message
         self.open_loop: ex.OpenLoopResult | None = None
         self.kpu: float | None = None
         self.compensators: list[Compensator] = []
@@ -110,7 +124,10 @@ class TunerNode(Node):
         group = ReentrantCallbackGroup()  # refusals of a second request are answered at once
         for name, (srv, fn) in services.items():
             self.create_service(srv, f"tuner/{name}", self._wrap(name, fn), callback_group=group)
-        self.get_logger().info(f"nctf_tuner up: services {', '.join(services)}")
+        # its own group: one cancel at a time, and waiting ones hold no executor thread
+        self.create_service(Trigger, "tuner/cancel", self._on_cancel,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+        self.get_logger().info(f"nctf_tuner up: services {', '.join(services)}, cancel")
 
     def _service_table(self) -> dict[str, tuple[type, Callable]]:
         return {
@@ -132,9 +149,12 @@ class TunerNode(Node):
                 # its own final progress line too: what a caller whose reply is lost reads
                 self._progress(name, f"{name} refused or failed: {res.message}", 1.0)
                 return res
-            self._running = name
+            with self._cancel_lock:
+                self.stage.cancel.clear()
+                self._running = name
             t0 = time.monotonic()
             bag = ""
+            cancelled = False
             try:
                 bag = self._record_start(name)
                 self.stage.begin_group(name)
@@ -148,6 +168,14 @@ class TunerNode(Node):
                 if hasattr(res, "result_file"):
                     res.result_file = self._save(name, result, getattr(req, "output_dir", ""))
                 self.get_logger().info(f"{res.message}\n{to_yaml(result)}")
+            except CancelledError as exc:
+                cancelled = True
+                res.success = False
+                res.message = (f"{name} cancelled (tuner/cancel) {exc.where}, after "
+                               f"{time.monotonic() - t0:.1f} s: {self._stop_after_cancel()}")
+                self.get_logger().warn(res.message)
+                self.stage.mark_group(name, "stop", {"error": res.message, "cancelled": True},
+                                      False)
             except (ValueError, StageError, RuntimeError) as exc:
                 res.success, res.message = False, f"{name} refused or failed: {exc}"
                 self.get_logger().error(res.message)
@@ -155,13 +183,55 @@ class TunerNode(Node):
                 self._make_safe()
             finally:
                 self._record_stop(bag)
-                self._release_stage()
+                if not cancelled:  # a cancelled lockstep stage stays held, at rest
+                    self._release_stage()
                 self._progress(name, res.message, 1.0)
-                self._running = ""
+                with self._cancel_lock:
+                    self._running = ""
+                    self._outcome = (name, cancelled, res.message)
                 self._busy.release()
             return res
 
         return handler
+
+    def _on_cancel(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        """tuner/cancel: stop the running experiment and answer once the tuner is free
+        (the experiment's own call is answered "cancelled" first)."""
+        with self._cancel_lock:
+            name = self._running
+            if not name:
+                res.success, res.message = False, "nothing to cancel: no experiment is running"
+                return res
+            self.stage.cancel.set()
+        self.get_logger().warn(f"tuner/cancel: stopping {name}")
+        if not self._busy.acquire(timeout=CANCEL_WAIT_S):
+            res.success, res.message = False, (
+                f"cancel asked, but {name} has not stopped within {CANCEL_WAIT_S:g} s; "
+                "its own reply (and tuner/progress) will say how it ended")
+            return res
+        self._busy.release()
+        done, cancelled, message = self._outcome
+        res.success = cancelled and done == name
+        res.message = message if res.success else (
+            f"nothing cancelled: {name} ended before the cancel took effect: {message}")
+        return res
+
+    def _stop_after_cancel(self) -> str:
+        """Controller idle (its run aborted), then the table recorded at rest at 0 A;
+        what was done, in words, for the cancelled call's message."""
+        self._make_safe()
+        try:
+            rec = self.stage.stop_at_rest()
+        except StageError as exc:
+            self._make_safe()  # idle again: it also ends a rest run left armed
+            return f"controller set idle, but {exc}"
+        return self._rest_words(rec)
+
+    def _rest_words(self, rec: RunRecord) -> str:
+        held = ("; lockstep: the stage is held there (stage/release lets it run on)"
+                if self.stage.held else "")
+        return (f"controller idle, stage at rest at {rec.laser_m[-1] * 1e3:.6f} mm, "
+                f"{rec.current_a[-1]:g} A{held}")
 
     def _missed_note(self) -> str:
         """Realtime: how much of the experiment's traces the controller never got."""
@@ -490,8 +560,9 @@ class TunerNode(Node):
 
 
 def main(args=None) -> int:
-    """Four threads: one runs the experiment, the others serve its client responses."""
-    return run_node(TunerNode, lambda: MultiThreadedExecutor(num_threads=4), args)
+    """Five threads: one runs the experiment, one a cancel waiting for it to stop, the
+    others serve the experiment's client responses and refuse other requests."""
+    return run_node(TunerNode, lambda: MultiThreadedExecutor(num_threads=5), args)
 
 
 if __name__ == "__main__":
