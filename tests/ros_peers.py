@@ -9,6 +9,12 @@ Roles:
   call-reset --position M --timeout S
                                  call /stage/reset, print the response as JSON
   wait-node NAME --timeout S     exit 0 once a node called NAME is in the graph
+  serve-all-types                publish every nctf_msgs message type (a default one, its
+                                 header stamp sec 7 if it has one) on /all/<Type> at 20 Hz,
+                                 serve every nctf_msgs service type on /all/<Type> (answer:
+                                 success true, message "<Type> served") until stopped
+  check-all-types --timeout S    hear one of each and call each; print
+                                 {"heard": [...], "answered": {Type: message}} as JSON
 Each prints "READY" (flushed) once its entities exist.
 """
 
@@ -29,6 +35,61 @@ RESET_SERVICE = "/stage/reset"
 
 def _ready() -> None:
     print("READY", flush=True)
+
+
+def _all_types(kind: str) -> dict[str, type]:
+    """Every nctf_msgs message (kind "msg") or service ("srv") type, by name."""
+    import importlib
+
+    mod = importlib.import_module(f"nctf_msgs.{kind}")
+    types = {n: getattr(mod, n) for n in dir(mod) if n[0].isupper()}
+    # nctf_msgs.srv also holds each service's _Request, _Response and _Event messages
+    return {n: t for n, t in types.items() if kind == "msg" or hasattr(t, "Request")}
+
+
+def serve_all_types(node: Node, _args: argparse.Namespace) -> int:
+    """Publish one of each message type and serve each service type, until stopped."""
+    pubs = {n: node.create_publisher(t, f"/all/{n}", 10) for n, t in _all_types("msg").items()}
+
+    def tick() -> None:
+        for pub in pubs.values():
+            msg = pub.msg_type()
+            if hasattr(msg, "header"):
+                msg.header.stamp.sec = 7
+            pub.publish(msg)
+
+    def answer(name: str):
+        def handle(_req, res):
+            res.success, res.message = True, f"{name} served"
+            return res
+        return handle
+
+    node.create_timer(0.05, tick)
+    for name, srv in _all_types("srv").items():
+        node.create_service(srv, f"/all/{name}", answer(name))
+    _ready()
+    rclpy.spin(node)
+    return 0
+
+
+def check_all_types(node: Node, args: argparse.Namespace) -> int:
+    """Hear one message of each type and get an answer from each service."""
+    heard: set[str] = set()
+    for name, t in _all_types("msg").items():
+        node.create_subscription(t, f"/all/{name}", lambda _m, n=name: heard.add(n), 10)
+    pending = {}
+    for name, srv in _all_types("srv").items():
+        cli = node.create_client(srv, f"/all/{name}")
+        if cli.wait_for_service(timeout_sec=args.timeout):
+            pending[name] = cli.call_async(srv.Request())
+    end = time.monotonic() + args.timeout
+    msgs = _all_types("msg")
+    while time.monotonic() < end and (len(heard) < len(msgs) or
+                                      not all(f.done() for f in pending.values())):
+        rclpy.spin_once(node, timeout_sec=0.05)
+    answered = {n: f.result().message for n, f in pending.items() if f.done()}
+    print(json.dumps({"heard": sorted(heard), "answered": answered}), flush=True)
+    return 0
 
 
 def publish_stage_state(node: Node, _args: argparse.Namespace) -> int:
@@ -133,6 +194,8 @@ ROLES = {
     "serve-reset": serve_reset,
     "call-reset": call_reset,
     "wait-node": wait_node,
+    "serve-all-types": serve_all_types,
+    "check-all-types": check_all_types,
 }
 
 

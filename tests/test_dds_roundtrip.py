@@ -49,6 +49,34 @@ def test_reset_stage_service_call_between_two_processes(graph_env, tmp_path):
     assert response == {"success": True, "message": "reset to 0.0125 m", "sample_index": 0}
 
 
+def test_every_nctf_msgs_type_travels_between_two_processes(graph_env, tmp_path):
+    """Every message type published and every service type called across processes (the
+    typesupports nctf_msgs builds are what rclpy on rmw_fastrtps_cpp needs: its
+    CMakeLists.txt), and each type's definition installed where `ros2 interface` and
+    the bag tooling read it."""
+    from nctf_msgs import msg, srv
+
+    msgs = sorted(n for n in dir(msg) if n[0].isupper())
+    srvs = sorted(n for n in dir(srv) if hasattr(getattr(srv, n), "Request"))
+    assert len(msgs) >= 8 and len(srvs) >= 17, (msgs, srvs)
+    with RosProcess(peer_cmd(["serve-all-types"]), graph_env, tmp_path / "server.log",
+                    deadline_s=120) as server:
+        check = run_peer(["check-all-types", "--timeout", "60"], graph_env, timeout=90)
+        assert check.returncode == 0, (check.stderr, server.output())
+        got = json.loads(check.stdout.strip().splitlines()[-1])
+        assert server.stop() == 0, server.output()
+    assert got["heard"] == msgs
+    assert got["answered"] == {n: f"{n} served" for n in srvs}
+    share = REPO_INSTALL / "nctf_msgs" / "share" / "nctf_msgs"
+    index = (REPO_INSTALL / "nctf_msgs" / "share" / "ament_index" / "resource_index" /
+             "rosidl_interfaces" / "nctf_msgs").read_text().split()
+    for kind, names in (("msg", msgs), ("srv", srvs)):
+        for n in names:
+            assert (share / kind / f"{n}.{kind}").is_file(), f"{kind}/{n}.{kind}"
+            assert (share / kind / f"{n}.idl").is_file(), f"{kind}/{n}.idl"
+            assert f"{kind}/{n}.{kind}" in index and f"{kind}/{n}.idl" in index, n
+
+
 def test_processes_on_different_domains_do_not_see_each_other(tmp_path):
     with domain_id() as dom_a, domain_id() as dom_b:
         env_a = ros_env(install=REPO_INSTALL, domain=dom_a, ros_home=tmp_path / "a")
