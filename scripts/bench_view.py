@@ -2,8 +2,9 @@
 """Benchmark: the control loop's rate with the Foxglove view and a client subscribed to
 different sets of topics, against no subscription and against no view at all.
 
-One graph (simulator + controller, lockstep, NCTF mode holding position, as
-scripts/bench_graph.py) with foxglove_view, and one WebSocket client
+One graph (the stage, lockstep, NCTF mode holding position, as scripts/bench_graph.py;
+the composed stage process by default, --separate for simulator and controller
+processes) with foxglove_view, and one WebSocket client
 (tests/foxglove_client.py, the `websockets` package, in a thread of this process, as a
 browser on the same machine would be). The client cycles through topic sets, one window
 of ``--window`` seconds each, ``--cycles`` times, so that load from elsewhere on a
@@ -97,8 +98,13 @@ class Probe:
         return (s1 - s0) / (t1 - t0), (c1 - c0) / (s1 - s0) * 1e6
 
 
+def view_key(g: Graph) -> str:
+    """The process the view runs in: the composed stage's, or its own."""
+    return "stage" if g.view_in_stage else "view"
+
+
 def view_url(g: Graph) -> str:
-    log = next(p.log for p in g.procs if p.spec.key == "view")
+    log = next(p.log for p in g.procs if p.spec.key == view_key(g))
     end = time.monotonic() + 30
     while time.monotonic() < end:
         m = re.search(r"Foxglove WebSocket server on (ws://\S+)", log.read_text())
@@ -109,16 +115,17 @@ def view_url(g: Graph) -> str:
 
 
 def loop_pids(g: Graph) -> list[int]:
-    return [p.pid for p in g.procs if p.spec.key in ("sim", "controller")]
+    return [p.pid for p in g.procs if p.spec.key in ("stage", "sim", "controller")]
 
 
 def with_view(args: argparse.Namespace) -> dict[str, list[tuple[float, ...]]]:
     out: dict[str, list[tuple[float, ...]]] = {k: [] for k in SETS}
-    with Graph("auto", nodes=("sim", "controller"), time_mode="lockstep", view=True,
+    with Graph("auto", nodes=args.nodes, time_mode="lockstep", view=True,
                sim_params=SIM,
                view_params={"port": 0, "max_rate_hz": args.max_rate_hz}) as g:
         os.environ["ROS_DOMAIN_ID"] = str(g.domain)
-        view_pid = next(p.pid for p in g.procs if p.spec.key == "view")
+        # composed, the view's CPU is in the stage process's (counted as the loop's)
+        view_pid = next(p.pid for p in g.procs if p.spec.key == view_key(g))
         rclpy.init()
         probe = Probe()
         client = FoxgloveClient(view_url(g))
@@ -165,7 +172,7 @@ def with_view(args: argparse.Namespace) -> dict[str, list[tuple[float, ...]]]:
 
 
 def without_view(args: argparse.Namespace) -> list[tuple[float, float]]:
-    with Graph("auto", nodes=("sim", "controller"), time_mode="lockstep",
+    with Graph("auto", nodes=args.nodes, time_mode="lockstep",
                sim_params=SIM) as g:
         os.environ["ROS_DOMAIN_ID"] = str(g.domain)
         rclpy.init()
@@ -188,7 +195,10 @@ def main() -> int:
     ap.add_argument("--window", type=float, default=5.0, help="seconds per window")
     ap.add_argument("--cycles", type=int, default=6)
     ap.add_argument("--max-rate-hz", type=float, default=100.0)
+    ap.add_argument("--separate", action="store_true",
+                    help="simulator and controller as processes of their own")
     args = ap.parse_args()
+    args.nodes = ("sim", "controller") if args.separate else ("stage",)
     base = without_view(args)
     viewed = with_view(args)
     ref = statistics.median(r[0] for r in base)

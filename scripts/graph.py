@@ -383,7 +383,9 @@ class Graph:
         # the composed stage holds a recorder already
         keys = list(nodes) + (["recorder"] if record and "recorder" not in nodes
                               and "stage" not in nodes else [])
-        keys += ["view"] if view and "view" not in keys else []
+        # composed: the view joins the stage process and takes its topics in-process
+        self.view_in_stage = view and "stage" in keys
+        keys += ["view"] if view and "view" not in keys and not self.view_in_stage else []
         unknown = [k for k in keys if k not in NODE_BY_KEY]
         if unknown:
             raise GraphError(f"unknown node(s) {unknown}; known: {list(NODE_BY_KEY)}")
@@ -429,12 +431,14 @@ class Graph:
                 sim["seed"] = int(self.seed)
             for name, value in sim.items():
                 ros_args += ["-p", f"{name}:={_param_text(value)}"]
-        if spec.key == "view":
+        args: list[str] = []
+        if spec.key == "view" or (spec.key == "stage" and self.view_in_stage):
+            args = ["--view"] if spec.key == "stage" else []
             for name, value in self.view_params.items():
                 ros_args += ["-p", f"{name}:={_param_text(value)}"]
         if spec.key == "controller" and self.time_mode is not None:
             ros_args += ["-p", f"time_mode:={self.time_mode}"]  # the stage's, told
-        return [str(self.executable(spec)), "--ros-args", *ros_args]
+        return [str(self.executable(spec)), *args, "--ros-args", *ros_args]
 
     # -- start ------------------------------------------------------------------------
     def start(self) -> Graph:
@@ -493,6 +497,8 @@ class Graph:
         deadline = t0 + self.ready_timeout_s
         want = {s.key: {"nodes": list(s.node_names), "services": list(s.services)}
                 for s in specs}
+        if self.view_in_stage and "stage" in want:
+            want["stage"]["nodes"].append(NODE_BY_KEY["view"].node_name)
         probe = subprocess.Popen(
             [self.env_python(), str(Path(__file__).resolve()), "_probe",
              "--timeout", str(self.ready_timeout_s), "--want", json.dumps(want)],

@@ -55,6 +55,21 @@ def tuner_call(g, client, srv, name: str, request, timeout_s: float) -> tuple[bo
     return message.startswith(f"{experiment} done"), message  # else refused, failed, cancelled
 
 
+def open_loop_and_design(g, client) -> None:
+    """The tuner's set-up experiments for step tests: an open-loop run (its NCT) and
+    compensators designed from the paper's KPu (2.4 A s/mm)."""
+    from nctf_msgs.srv import DesignCompensators, RunOpenLoop
+
+    for srv, name, req, timeout_s in (
+            (RunOpenLoop, "run_open_loop", RunOpenLoop.Request(), 120),
+            (DesignCompensators, "design_compensators",
+             DesignCompensators.Request(kpu_a_s_per_mm=2.4), 60)):
+        res = client.call(srv, f"tuner/{name}", req, timeout_s,
+                          poll=lambda name=name: bool(tuner_reported(g, name)))
+        message = res.message if res is not None else tuner_reported(g, name)
+        assert message.startswith(f"{name} done"), message
+
+
 def kill(g, key: str) -> None:
     """SIGKILL one node (no clean-up on its side, as a crash), by its PID."""
     p = proc(g, key)

@@ -24,6 +24,7 @@ from nctf_bringup.bag.extract import (
 )
 from nctf_bringup.bag.reader import BagReader
 from nctf_bringup.bag.writer import BagWriter
+from test_bag_roundtrip import project_typestore
 
 TYPES = {
     "/stage/state": "nctf_msgs/msg/StageState",
@@ -94,7 +95,7 @@ def variants_bag(tmp_path_factory):
     serializer), the rest as rclpy serializes them."""
     from rclpy.serialization import serialize_message
 
-    store = _project_store()
+    store = project_typestore()
     rng = random.Random(7)
     folder = tmp_path_factory.mktemp("bags") / "variants"
     big = dict.fromkeys(TYPES, 0)
@@ -114,18 +115,6 @@ def variants_bag(tmp_path_factory):
                 if topic == STATE_TOPIC and k % 100 == 0:  # a duplicate: the first stays
                     w.write(ids[topic], serialize_message(_message(rng, topic, 10_000 + k)))
     return folder, big
-
-
-def _project_store():
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-    from test_bag_roundtrip import MSG_DIR
-
-    store = get_typestore(Stores.ROS2_JAZZY)
-    types = {}
-    for f in sorted(MSG_DIR.glob("*.msg")):
-        types.update(get_types_from_msg(f.read_text(), f"nctf_msgs/msg/{f.stem}"))
-    store.register(types)
-    return store
 
 
 def _same(a, b) -> bool:

@@ -23,9 +23,9 @@ import pytest
 from fault_helpers import (
     ControllerModes,
     StateWatch,
+    open_loop_and_design,
     open_loop_in_background,
     tuner_call,
-    tuner_reported,
 )
 from graph_helpers import Graph, dds_footprint, group_members
 from nctf_bringup.client import GraphClient
@@ -67,14 +67,7 @@ def graph(tmp_path_factory):
             # as far as their travel checks. An experiment is never asked twice; a lost
             # reply (a fresh clone once: the tuner done in 3.2 s, no answer in 120 s) is
             # read from the tuner's own final message instead.
-            for srv, name, req, timeout_s in (
-                    (RunOpenLoop, "run_open_loop", RunOpenLoop.Request(), 120),
-                    (DesignCompensators, "design_compensators",
-                     DesignCompensators.Request(kpu_a_s_per_mm=2.4), 60)):
-                res = client.call(srv, f"tuner/{name}", req, timeout_s,
-                                  poll=lambda name=name: bool(tuner_reported(g, name)))
-                message = res.message if res is not None else tuner_reported(g, name)
-                assert message.startswith(f"{name} done"), message
+            open_loop_and_design(g, client)
             yield g, client
         finally:
             client.close()

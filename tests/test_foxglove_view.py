@@ -1,6 +1,7 @@
 """The Foxglove live view in a real graph, read by a real WebSocket client.
 
-A graph (simulator, controller, tuner, foxglove_view) on its own domain; the client
+A graph (the composed stage with foxglove_view in its process, and the tuner) on its own
+domain; the client
 (tests/foxglove_client.py, the `websockets` package) connects with the foxglove.sdk.v1
 subprotocol (the SDK's name for the Foxglove WebSocket protocol), reads the advertised
 channels and schemas, subscribes to /stage/state and decodes the CDR bytes with rosbags
@@ -30,7 +31,8 @@ LIB = REPO_INSTALL / "nctf_bringup" / "lib" / "nctf_bringup"
 def view_url(g: Graph, timeout_s: float = 30.0) -> str:
     """The view's ws:// address, from the line its log prints once it serves (port 0:
     the system picked a free port, so tests never collide)."""
-    log = next(p.log for p in g.procs if p.spec.key == "view")
+    key = "stage" if g.view_in_stage else "view"  # composed: the view is in the stage
+    log = next(p.log for p in g.procs if p.spec.key == key)
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         m = re.search(r"Foxglove WebSocket server on (ws://\S+)", log.read_text())
@@ -70,6 +72,9 @@ def test_channels_schemas_and_a_run_started_through_the_view_seen_in_decoded_sta
         store = typestore_for(ch)
         sub = c.subscribe("/stage/state")
         c.until(lambda: len(c.got.messages.get(sub, [])) >= 20, 30, "stage/state messages")
+        # composed: the view takes the stage's samples in-process, not over DDS
+        stage_log = next(p.log for p in g.procs if p.spec.key == "stage").read_text()
+        assert "a client subscribed to /stage/state: taken in-process" in stage_log
         before = decoded_positions(c, sub, store, ch["schemaName"])
         # log time = the sample's sim-time stamp, as in the bags
         for t, m in before:

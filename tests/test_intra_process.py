@@ -28,15 +28,14 @@ def test_delivery_is_in_order_and_a_callback_that_publishes_only_queues():
             k = int(data)
             seen.append((name, k))
             if k < 1000:
-                bus.post(other, str(k + 1).encode())
+                bus.post(other.subscribers, str(k + 1).encode())
             depth[0] -= 1
         return cb
 
-    to_ctl: list = []
-    to_sim: list = []
-    to_ctl.append(make("controller", to_sim))
-    to_sim.append(make("sim", to_ctl))
-    bus.post(to_ctl, b"0")
+    sim, ctl = bus.topic("/stage/state"), bus.topic("/stage/current_command")
+    ctl.subscribers = (make("controller", sim),)
+    sim.subscribers = (make("sim", ctl),)
+    bus.post(ctl.subscribers, b"0")
     assert bus.drain(10) == 10  # a bounded turn leaves the rest queued
     assert bus.drain() == 991
     assert [k for _, k in seen] == list(range(1001))
@@ -48,7 +47,7 @@ def test_delivery_is_in_order_and_a_callback_that_publishes_only_queues():
 def test_a_drain_inside_a_delivery_returns_at_once():
     bus = _Bus()
     inner: list[int] = []
-    subs = [lambda data: inner.append(bus.drain())]
+    subs = (lambda data: inner.append(bus.drain()),)
     bus.post(subs, b"a")
     bus.post(subs, b"b")
     assert bus.drain() == 2

@@ -22,11 +22,11 @@ import time
 
 import numpy as np
 import pytest
-from fault_helpers import StateWatch, tuner_reported
+from fault_helpers import StateWatch, open_loop_and_design, tuner_reported
 from graph_helpers import REPO, REPO_INSTALL, Graph, RosProcess
 from nctf_bringup.client import GraphClient
 from nctf_msgs.msg import ControllerState, Progress
-from nctf_msgs.srv import DesignCompensators, RunFullTuning, RunOpenLoop, RunStep
+from nctf_msgs.srv import RunFullTuning, RunOpenLoop, RunStep
 from std_srvs.srv import Trigger
 
 pytestmark = pytest.mark.slow
@@ -39,14 +39,7 @@ def graph(tmp_path_factory):
                run_dir=tmp_path_factory.mktemp("g")) as g:
         client = GraphClient(g.domain)
         try:
-            for srv, name, req in (
-                    (RunOpenLoop, "run_open_loop", RunOpenLoop.Request()),
-                    (DesignCompensators, "design_compensators",
-                     DesignCompensators.Request(kpu_a_s_per_mm=2.4))):
-                res = client.call(srv, f"tuner/{name}", req, 120,
-                                  poll=lambda name=name: bool(tuner_reported(g, name)))
-                message = res.message if res is not None else tuner_reported(g, name)
-                assert message.startswith(f"{name} done"), message
+            open_loop_and_design(g, client)
             yield g, client
         finally:
             client.close()

@@ -62,19 +62,22 @@ def _nodes(context):
     tuner = Node(package="nctf_controller", executable="tuner_node", name="nctf_tuner",
                  parameters=files("tuner_params", "tuner.yaml"),
                  output="screen", ros_arguments=ros_args)
+    view = arg("view").lower() in ("true", "1", "yes")
     if arg("composed").lower() in ("true", "1", "yes"):
         # no name=: it would rename every node of the process; the files' sections are
         # keyed by the node names, and -p-style dict entries go to every node (only the
         # simulator declares seed; the controller's time_mode follows the simulator's)
+        # (the view joins the process: it takes the stage's topics in-process)
         stage = Node(package="nctf_bringup", executable="stage_container",
+                     arguments=["--view"] if view else [],
                      parameters=[*files("stage_params", "stage_table1.yaml"),
                                  *files("controller_params", "controller.yaml"),
-                                 {"time_mode": arg("time_mode"), **seed}],
+                                 {"time_mode": arg("time_mode"), **seed,
+                                  **({"port": int(arg("view_port"))} if view else {})}],
                      output="screen", ros_arguments=ros_args)
-        nodes = [stage, tuner]
-    else:
-        nodes = _separate(files, arg, seed, ros_args) + [tuner]
-    if arg("view").lower() in ("true", "1", "yes"):
+        return [stage, tuner]
+    nodes = _separate(files, arg, seed, ros_args) + [tuner]
+    if view:
         nodes.append(Node(package="nctf_bringup", executable="foxglove_view",
                           name="foxglove_view",
                           parameters=[*([arg("params_file")] if arg("params_file") else []),

@@ -29,6 +29,7 @@ import importlib
 import sys
 import threading
 import time
+from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +46,7 @@ from foxglove.websocket import (
     ServiceRequest,
     ServiceSchema,
 )
+from nctf_common import intra_process
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -160,10 +162,14 @@ class FoxgloveViewNode(Node):
         self._status_period = float(p["status_period_s"])
         self._running = threading.Event()
         self._running.set()
+        self._closed = False
         self._poller = threading.Thread(target=self._poll_loop, name="foxglove_view_poll",
                                         daemon=True)
         self._poller.start()
-        if p["idle_priority"]:
+        if p["idle_priority"] and intra_process.enabled():
+            # every thread of the stage process, its 5 kHz loop among them, would go idle
+            self.get_logger().info("composed with the stage: idle_priority not applied")
+        elif p["idle_priority"]:
             n = idle_priority()
             self.get_logger().info(f"{n} threads at idle priority (SCHED_IDLE)")
 
@@ -282,6 +288,15 @@ class FoxgloveViewNode(Node):
 
     def _open_tap(self, topic: str) -> None:
         plan = self.plans[topic]
+        if intra_process.local_publishers(topic):
+            # composed with the stage: take its messages in-process, so that its
+            # publisher sends nothing on DDS for the view (a matched DDS publish costs the
+            # 5 kHz loop tens of microseconds a sample)
+            local = LocalTap(plan.stream, self.event_depth)
+            intra_process.add_local_subscriber(topic, local.receive)
+            self.taps[topic] = (local, view.Tap(plan))
+            self.get_logger().info(f"a client subscribed to {topic}: taken in-process")
+            return
         known = DEFAULT_TOPICS.get(topic)
         qos = _stream_qos() if plan.stream else _event_qos(
             self.event_depth, known is not None and known.durability == "transient_local")
@@ -292,7 +307,10 @@ class FoxgloveViewNode(Node):
 
     def _close_tap(self, topic: str) -> None:
         entry = self.taps.pop(topic, None)
-        if entry is not None:
+        if isinstance(entry and entry[0], LocalTap):
+            intra_process.remove_local_subscriber(topic, entry[0].receive)
+            self.get_logger().info(f"no client on {topic}: in-process tap closed")
+        elif entry is not None:
             self._taps_node.destroy_subscription(entry[0])
             self.get_logger().info(f"no client on {topic}: DDS subscription closed")
 
@@ -390,12 +408,23 @@ class FoxgloveViewNode(Node):
         return self.get_parameters([p.name for p in params])
 
     def close(self) -> None:
+        """Stop the poll thread and the server; idempotent (main() and destroy_node,
+        which a composing process calls, both do)."""
+        if self._closed:
+            return
+        self._closed = True
         self._running.clear()
         self._poller.join(timeout=5.0)
+        for topic in list(self.taps):
+            self._close_tap(topic)
         self.server.stop()
         if self._calls is not None:
             self._calls.close()
         self._taps_node.destroy_node()
+
+    def destroy_node(self) -> None:
+        self.close()
+        super().destroy_node()
 
 
 def idle_priority() -> int:
@@ -423,7 +452,28 @@ class ServeError(RuntimeError):
     """The WebSocket server could not start (address in use, bad host)."""
 
 
+class LocalTap:
+    """A tap of a topic published in this process (the view composed with the stage):
+    the in-process handoff gives each message to `receive` in the loop's thread; `take`
+    gives them to the poll thread (deque append and popleft are atomic). A stream keeps
+    only the newest, other topics up to `depth`."""
+
+    def __init__(self, stream: bool, depth: int) -> None:
+        self._queue: deque[bytes] = deque(maxlen=1 if stream else max(1, depth))
+
+    def receive(self, data: bytes) -> None:
+        self._queue.append(data)
+
+    def take(self) -> bytes | None:
+        try:
+            return self._queue.popleft()
+        except IndexError:
+            return None
+
+
 def _take(sub: Any) -> bytes | None:
+    if isinstance(sub, LocalTap):
+        return sub.take()
     with sub.handle:
         got = sub.handle.take_message(sub.msg_type, True)
     return None if got is None else got[0]
@@ -518,7 +568,6 @@ def main(argv: list[str] | None = None) -> int:
         pass
     finally:
         if node is not None:
-            node.close()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -1,6 +1,6 @@
 """The composed stage: simulator, NCTF controller and recorder in one process.
 
-    ros2 run nctf_bringup stage_container [--ros-args --params-file FILE ...]
+    ros2 run nctf_bringup stage_container [--view] [--ros-args --params-file FILE ...]
 
 ROS 2 composition the rclpy way: each node is still its own rclpy Node with its own
 name, parameters and services, and they still talk only through their topics
@@ -10,6 +10,10 @@ message only to readers outside the process (`ros2 topic echo`, a live view, a r
 of another process), so the 5 kHz loop costs no DDS round trip, and the in-process
 recorder gets every sample with no deep history in between. In realtime the tick loop
 computes the controller's answer inside the tick.
+
+--view adds the Foxglove live view (foxglove_view, docs/foxglove.md) to the process: it
+takes the stage's topics in-process too, so a browser watching costs the loop no DDS
+traffic.
 
 Parameters go to each node by its name, as for separate processes: a params file with
 sections `ballscrew_sim:`, `nctf_controller:`, `nctf_recorder:` (or `/**:`). The
@@ -49,10 +53,17 @@ def main(args: list[str] | None = None) -> int:
         # one process, one time mode: the controller's stage/state QoS follows the stage
         return ControllerNode(time_mode=sim[0].cfg["time_mode"])
 
+    argv = list(args if args is not None else sys.argv)
+    makers = [make_sim, make_controller, lambda: RecorderNode(RECORDER_NAME)]
+    own_args = argv[:argv.index("--ros-args")] if "--ros-args" in argv else argv
+    if "--view" in own_args:
+        from .foxglove_view_node import FoxgloveViewNode
+
+        makers.append(FoxgloveViewNode)
     return run_nodes(
-        [make_sim, make_controller, lambda: RecorderNode(RECORDER_NAME)],
+        makers,
         SingleThreadedExecutor if single else EventsExecutor,
-        args if args is not None else sys.argv, spin_once_loop=True,
+        argv, spin_once_loop=True,
         run_first=spin_stage, before_init=intra_process.enable)
 
 

@@ -16,7 +16,7 @@ How:
 - `publisher()` / `subscription()` are what the nodes create instead of rclpy's. Without
   `enable()` they are rclpy's own, and the DDS path is exactly as before.
 - Delivery is deferred, never nested: `publish` queues the bytes for the in-process
-  subscribers and `drain()` (the composed spin loop, `spin()`) calls them in order. A
+  subscribers and `drain()` (the composed spin loop, `spin_once()`) calls them in order. A
   callback that publishes only queues, so a lockstep loop does not recurse and no node
   lock is held when another node's callback runs.
 """
@@ -43,17 +43,30 @@ DRAIN_BATCH = 256
 turn (services, timers): about 5-10 ms of a lockstep loop."""
 
 
+class _Topic:
+    """One topic's in-process subscribers, as a tuple replaced whole on a change (a view
+    may subscribe from a thread of its own while the loop delivers), and publishers."""
+
+    __slots__ = ("subscribers", "publishers")
+
+    def __init__(self) -> None:
+        self.subscribers: tuple[Callback, ...] = ()
+        self.publishers = 0
+
+
 class _Bus:
-    """The process's in-process subscribers by resolved topic name, and the queue."""
+    """The process's in-process topics by resolved name, and the queue."""
 
     def __init__(self) -> None:
         self.enabled = False
-        self.subscribers: dict[str, list[Callback]] = {}
-        self.publishers: dict[str, int] = {}
-        self.queue: deque[tuple[list[Callback], bytes]] = deque()
+        self.topics: dict[str, _Topic] = {}
+        self.queue: deque[tuple[tuple[Callback, ...], bytes]] = deque()
         self._draining = False
 
-    def post(self, subscribers: list[Callback], data: bytes) -> None:
+    def topic(self, name: str) -> _Topic:
+        return self.topics.setdefault(name, _Topic())
+
+    def post(self, subscribers: tuple[Callback, ...], data: bytes) -> None:
         """Queue `data` for `subscribers`. Only the spinning thread publishes in the
         composed nodes (their callbacks and the realtime tick), so it drains next."""
         self.queue.append((subscribers, data))
@@ -145,23 +158,24 @@ class LoopPublisher:
     status), not asked for on every publish (a few microseconds a call, four calls a
     sample)."""
 
-    def __init__(self, subscribers: list[Callback]) -> None:
+    def __init__(self, topic: _Topic) -> None:
         self.dds: Any = None
         self.remote = 0  # readers outside the process (local ones are never matched)
-        self._subs = subscribers  # the bus's own list: subscribers added later count
+        self._topic = topic  # the bus's own: subscribers added later count
 
     def on_matched(self, info: Any) -> None:
         self.remote = int(info.current_count)
 
     def publish(self, msg: bytes | Any) -> None:
-        if self._subs:
-            BUS.post(self._subs, msg if isinstance(msg, bytes) else serialize_message(msg))
+        subs = self._topic.subscribers
+        if subs:
+            BUS.post(subs, msg if isinstance(msg, bytes) else serialize_message(msg))
         if self.remote:
             self.dds.publish(msg)
 
     def get_subscription_count(self) -> int:
         """Readers outside the process plus in-process subscribers."""
-        return self.dds.get_subscription_count() + len(self._subs)
+        return self.dds.get_subscription_count() + len(self._topic.subscribers)
 
     @property
     def topic_name(self) -> str:
@@ -172,12 +186,12 @@ def publisher(node: Any, msg_type: Any, topic: str, qos: Any) -> Any:
     """A publisher of `topic`: rclpy's, or with the handoff on a LoopPublisher."""
     if not BUS.enabled:
         return node.create_publisher(msg_type, topic, qos)
-    name = node.resolve_topic_name(topic)
-    loop = LoopPublisher(BUS.subscribers.setdefault(name, []))
+    t = BUS.topic(node.resolve_topic_name(topic))
+    loop = LoopPublisher(t)
     loop.dds = node.create_publisher(msg_type, topic, qos, event_callbacks=(
         PublisherEventCallbacks(matched=loop.on_matched)))
     loop.remote = loop.dds.get_subscription_count()
-    BUS.publishers[name] = BUS.publishers.get(name, 0) + 1
+    t.publishers += 1
     return loop
 
 
@@ -189,13 +203,26 @@ def subscription(node: Any, msg_type: Any, topic: str, callback: Callback, qos: 
     the graph shows it."""
     sub = node.create_subscription(msg_type, topic, callback, qos, raw=True)
     if BUS.enabled:
-        BUS.subscribers.setdefault(sub.topic_name, []).append(local_callback or callback)
+        add_local_subscriber(sub.topic_name, local_callback or callback)
     return sub
+
+
+def add_local_subscriber(topic: str, callback: Callback) -> None:
+    """Take a resolved topic's in-process messages (no DDS subscription: a reader that
+    needs only what this process publishes, as the live view composed here)."""
+    t = BUS.topic(topic)
+    t.subscribers = (*t.subscribers, callback)
+
+
+def remove_local_subscriber(topic: str, callback: Callback) -> None:
+    t = BUS.topic(topic)
+    t.subscribers = tuple(cb for cb in t.subscribers if cb is not callback)
 
 
 def local_publishers(topic: str) -> int:
     """In-process publishers of a resolved topic name (0 without the handoff)."""
-    return BUS.publishers.get(topic, 0) if BUS.enabled else 0
+    t = BUS.topics.get(topic) if BUS.enabled else None
+    return t.publishers if t is not None else 0
 
 
 def drain(max_messages: int | None = None) -> int:
