@@ -28,23 +28,21 @@ resets the plant and its laser noise generator with the same seed, so results do
 depend on the order in which the worker processes run the tasks.
 
 SI units inside (m, s, A, A s/m, A/m); the paper's mm-based units only in the summary
-text. Everything here is a pure function of its arguments returning dataclasses; the
-CLI (scripts/section6_studies.py) prints, plots and writes them.
+text. Everything here is a pure function of its arguments returning dataclasses: the
+tasks that ``nctf_bringup.sweeps`` runs on Dask workers (docs/sweeps.md); the CLI
+(scripts/section6_studies.py) prints, plots and writes their results.
 """
 
 from __future__ import annotations
 
 import math
-import multiprocessing
-import time
-from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
 from ballscrew_sim.linear_object import LinearObjectPlant
-from ballscrew_sim.params import SECTION6_TFMAX_NM, StageParams, friction_condition
+from ballscrew_sim.params import SECTION6_TFMAX_NM, StageParams, friction_condition, from_flat
 from ballscrew_sim.plant import BallscrewPlant
 from nctf_controller import experiments as ex
 from nctf_controller.design import linear_kpu, linear_zeta_limit, macro_model, pi_gains, zeta_prac
@@ -74,7 +72,7 @@ __all__ = [
     "nct_with_inclination",
     "open_loop_spec",
     "results_to_dict",
-    "run_studies",
+    "stage_params",
     "study_objects",
     "summary_rows",
 ]
@@ -90,10 +88,6 @@ SPARSE_OMEGA_N_T = (0.02, 0.1, 0.25, 0.4)
 DENSE_OMEGA_N_T = (0.02, 0.05, 0.1, 0.2, 0.3, 0.4)
 """omega_n*T grid (rad) of the nominal objects: Tfmax = 0.046 N m (Case 2) and
 alpha_c = 505 1/s (Case 3; our copy of the notes omits it, the paper's text gives it)."""
-
-Progress = Callable[[int, int, str], None]
-"""progress(tasks done, tasks in all, label of the task just finished)."""
-
 
 # -- configuration ----------------------------------------------------------------------
 @dataclass(frozen=True)
@@ -167,18 +161,24 @@ class StudyObject:
     """One object of Section 6: a case, the varied value, and its omega_n*T grid.
 
     ``value`` is alpha_obj (1/s) in Case 1, Tfmax (N m) in Case 2, alpha_c (1/s) in Case 3.
+    ``stage`` changes further stage parameters of Cases 2 and 3 by their flat names
+    (``ballscrew_sim.params.from_flat``, SI), as (name, value) pairs: how a user grid
+    widens the paper's objects (other viscous friction, LuGre bristles, ...) with the
+    same procedure. Empty for the paper's objects.
     """
 
     case: int
     value: float
     omega_n_T: tuple[float, ...]
+    stage: tuple[tuple[str, float], ...] = ()
 
     @property
     def name(self) -> str:
         """Label as in the paper's figures, e.g. "alpha_obj = 750 1/s"."""
         unit = {1: ("alpha_obj", "1/s"), 2: ("Tfmax", "N m"), 3: ("alpha_c", "1/s")}
         what, u = unit[self.case]
-        return f"{what} = {self.value:g} {u}"
+        extra = "".join(f", {k.removeprefix('friction.')} = {v:g}" for k, v in self.stage)
+        return f"{what} = {self.value:g} {u}{extra}"
 
 
 def study_objects(cfg: StudyConfig) -> list[StudyObject]:
@@ -195,16 +195,32 @@ def study_objects(cfg: StudyConfig) -> list[StudyObject]:
     return out
 
 
+def stage_params(obj: StudyObject) -> StageParams:
+    """The Fig. 2b plant's parameters of a Case 2 or 3 object, its ``stage`` changes applied.
+
+    Case 2 sets Tc = Tfmax = ``value`` (``friction_condition``), Case 3 keeps Table 1.
+    """
+    if obj.case == 2:
+        if any(k == "friction.coulomb_nm" for k, _ in obj.stage):
+            raise ValueError("a Case 2 object's Tfmax is its value, not a stage change")
+        base = friction_condition(StageParams(), f"tfmax_{obj.value}")
+        if not obj.stage:
+            return base
+        return from_flat({"friction.coulomb_nm": base.friction.coulomb_nm, **dict(obj.stage)})
+    if obj.case == 3:
+        return from_flat(dict(obj.stage)) if obj.stage else StageParams()
+    raise ValueError(f"case {obj.case!r} has no ballscrew stage; Cases 2 and 3 have")
+
+
 def make_stage(obj: StudyObject, cfg: StudyConfig) -> InProcessStage:
     """A fresh in-process stage for one object, friction held fixed (no warm-up)."""
     if obj.case == 1:
+        if obj.stage:
+            raise ValueError("Case 1's linear object has no stage parameters to change")
         plant: Any = LinearObjectPlant(obj.value, CASE1_K, CASE1_ALPHA_C, seed=cfg.seed,
                                        x0_m=cfg.start_m)
-    elif obj.case == 2:
-        params = friction_condition(StageParams(), f"tfmax_{obj.value}")
-        plant = BallscrewPlant(params, seed=cfg.seed, x0_m=cfg.start_m, warm_up_energy_j=0.0)
-    elif obj.case == 3:
-        plant = BallscrewPlant(StageParams(), seed=cfg.seed, x0_m=cfg.start_m,
+    elif obj.case in (2, 3):
+        plant = BallscrewPlant(stage_params(obj), seed=cfg.seed, x0_m=cfg.start_m,
                                warm_up_energy_j=0.0)
     else:
         raise ValueError(f"unknown case {obj.case!r}; Section 6 has cases 1, 2, 3")
@@ -394,7 +410,7 @@ def design_object(obj: StudyObject, cfg: StudyConfig) -> ObjectDesign:
     if obj.case == 1:
         nct, K = Nct.linear(CASE1_ALPHA_C), CASE1_K
     else:
-        tfmax = obj.value if obj.case == 2 else StageParams().friction.coulomb_nm
+        tfmax = stage_params(obj).friction.coulomb_nm
         spec = open_loop_spec(tfmax)
         build, rec, v = _open_loop(stage, spec, cfg.start_m)
         if obj.case == 3:
@@ -597,107 +613,16 @@ class Fig19Result:
 
 @dataclass
 class StudyResults:
+    """One Section 6 batch as the summaries and figures read it (built from a sweep file
+    by ``nctf_bringup.sweeps.study_results``)."""
+
     config: StudyConfig
     objects: list[ObjectResult]
-    fig19: Fig19Result
+    fig19: Fig19Result | None
     wall_time_s: float
-    jobs: int
+    workers: int
     sample_period_s: float
     """T of every plant (s), to turn omega_n*T into omega_n."""
-
-
-def _serial_submit(fn: Callable[..., Any], *args: Any) -> Future:
-    f: Future = Future()
-    f.set_result(fn(*args))
-    return f
-
-
-def run_studies(
-    cfg: StudyConfig = StudyConfig(),
-    jobs: int = 2,
-    progress: Progress | None = None,
-    start_method: str = "spawn",
-) -> StudyResults:
-    """Run Cases 1-3 and Fig. 19 over ``jobs`` worker processes.
-
-    Tasks: one ``design_object`` per object; as soon as one finishes, a ``limit_point``
-    per omega_n*T of that object (and, for Fig. 19's object, a ``margin_response`` per
-    margin) is queued, so the workers never wait at a barrier between the phases. With
-    ``jobs == 1`` everything runs in this process, in the same order. Results are
-    independent of scheduling (fixed seeds, a fresh plant per task).
-
-    Parameters
-    ----------
-    cfg : StudyConfig
-    jobs : int
-        Worker processes, >= 1.
-    progress : callable, optional
-        ``progress(done, total, label)`` after each task.
-    start_method : str
-        multiprocessing start method of the workers ("spawn", "fork", "forkserver").
-
-    Returns
-    -------
-    StudyResults
-    """
-    if jobs < 1:
-        raise ValueError(f"jobs must be >= 1, got {jobs!r}")
-    objects = study_objects(cfg)
-    fig19_obj = next((o for o in objects if o.case == 1 and o.value == cfg.fig19_alpha_obj),
-                     None)
-    if fig19_obj is None:
-        raise ValueError(f"fig19_alpha_obj {cfg.fig19_alpha_obj} must be one of "
-                         f"case1_alpha_obj {cfg.case1_alpha_obj}")
-    total = len(objects) + sum(len(o.omega_n_T) for o in objects) + len(cfg.fig19_margins)
-    t0 = time.perf_counter()
-    done = 0
-    designs: dict[StudyObject, ObjectDesign] = {}
-    points: dict[StudyObject, list[LimitPoint]] = {o: [] for o in objects}
-    responses: list[MarginResponse] = []
-    pool = None
-    if jobs > 1:
-        pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context(start_method))
-    submit = _serial_submit if pool is None else pool.submit
-    try:
-        # Ballscrew objects first: their tasks are the longest, so they start early.
-        order = sorted(objects, key=lambda o: o.case == 1)
-        pending: dict[Future, tuple[str, StudyObject, str]] = {
-            submit(design_object, o, cfg): ("design", o, f"case {o.case} {o.name}: KPu")
-            for o in order
-        }
-        while pending:
-            finished, _ = wait(list(pending), return_when=FIRST_COMPLETED)
-            for fut in finished:
-                kind, obj, label = pending.pop(fut)
-                result = fut.result()
-                if kind == "design":
-                    designs[obj] = result
-                    for wt in obj.omega_n_T:
-                        pending[submit(limit_point, result, wt, cfg)] = (
-                            "point", obj, f"case {obj.case} {obj.name}: omega_n T = {wt:g}")
-                    if obj == fig19_obj:
-                        for m in cfg.fig19_margins:
-                            pending[submit(margin_response, result, m, cfg)] = (
-                                "margin", obj, f"Fig. 19 margin {m:.0%}")
-                elif kind == "point":
-                    points[obj].append(result)
-                else:
-                    responses.append(result)
-                done += 1
-                if progress is not None:
-                    progress(done, total, label)
-    finally:
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
-    results = [
-        ObjectResult(designs[o], sorted(points[o], key=lambda p: p.omega_n_T)) for o in objects
-    ]
-    d19 = designs[fig19_obj]
-    T = StageParams().sample_period_s
-    fig19 = Fig19Result(cfg.fig19_alpha_obj, cfg.fig19_omega_n_T, cfg.step_m,
-                        zeta_prac(cfg.fig19_omega_n_T / T, d19.kpu, d19.alpha, d19.K),
-                        sorted(responses, key=lambda r: r.margin))
-    return StudyResults(cfg, results, fig19, time.perf_counter() - t0, jobs, T)
 
 
 # -- summaries ---------------------------------------------------------------------------
@@ -782,25 +707,26 @@ def results_to_dict(res: StudyResults) -> dict[str, Any]:
     for o in res.objects:
         d = asdict(o.design)
         d["object"] = {"case": o.design.obj.case, "name": o.design.obj.name,
-                       "value": o.design.obj.value}
+                       "value": o.design.obj.value, "stage": dict(o.design.obj.stage)}
         del d["obj"]
         d["points"] = [{**asdict(p), "gap": p.gap} for p in o.points]
         d["mean_gap"] = mean_gap(o.points)
         objs.append(d)
     f19 = res.fig19
+    fig19 = None if f19 is None else {
+        "alpha_obj": f19.alpha_obj, "omega_n_T": f19.omega_n_T, "step_m": f19.step_m,
+        "zeta_prac": f19.zeta_prac, "good_from_margin": f19.good_from_margin,
+        "paper_good_from_margin": 0.3,
+        "responses": [asdict(r) for r in f19.responses],
+    }
     return _plain({
         "paper": "Maeda & Sato, Precision Engineering 32 (2008) 309-318, Section 6",
         "units": "SI: m, s, A; kpu A s/m, ki A/m, K m/(A s), alpha 1/s",
         "config": asdict(res.config),
         "wall_time_s": res.wall_time_s,
-        "jobs": res.jobs,
+        "workers": res.workers,
         "sample_period_s": res.sample_period_s,
         "summary": [asdict(r) for r in summary_rows(res)],
         "objects": objs,
-        "fig19": {
-            "alpha_obj": f19.alpha_obj, "omega_n_T": f19.omega_n_T, "step_m": f19.step_m,
-            "zeta_prac": f19.zeta_prac, "good_from_margin": f19.good_from_margin,
-            "paper_good_from_margin": 0.3,
-            "responses": [asdict(r) for r in f19.responses],
-        },
+        "fig19": fig19,
     })
