@@ -1,6 +1,6 @@
 """Issue 7: the paper's Section 6 studies (Figs. 17-21) as an offline batch.
 
-One run of `scripts/section6_studies.py --quick --jobs 2` (about 10 s: two objects per
+One run of `scripts/section6_studies.py --quick --workers 2` (about 10 s: two objects per
 case, omega_n*T in {0.02, 0.25}, all of Fig. 19's margins) feeds every test through the
 results.json it writes; each test checks a claim of the paper or a property the emulation
 must have for the comparison to mean anything.
@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("section6")
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "scripts/section6_studies.py"), "--quick", "--jobs", "2",
+        [sys.executable, str(ROOT / "scripts/section6_studies.py"), "--quick", "--workers", "2",
          "--out", str(out)],
         capture_output=True, text=True, timeout=300, check=False,
     )
@@ -50,7 +50,7 @@ def test_cli_writes_results_figures_and_a_finished_progress_bar(run):
     last = proc.stderr.strip().splitlines()[-1]
     assert f"{total}/{total}" in last and "ETA" in last
     assert "| 1 | all |" in proc.stdout and "| 3 | all |" in proc.stdout
-    assert data["jobs"] == 2
+    assert data["workers"] == 2
 
 
 def test_mean_gaps_are_finite_and_below_the_30_percent_margin_rule(run):

@@ -36,8 +36,24 @@ _COMMENT = (
 )
 
 
+def _json(v: Any) -> str:
+    """JSON text of plain data whose floats YAML 1.1 (PyYAML) also reads as floats: it
+    wants a dot in the mantissa, so 1e-06 is written 1.0e-06 (the same double)."""
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{json.dumps(k)}: {_json(x)}" for k, x in v.items()) + "}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_json(x) for x in v) + "]"
+    if isinstance(v, float):
+        r = repr(v)
+        if "e" in r and "." not in r:
+            m, e = r.split("e")
+            r = f"{m}.0e{e}"
+        return r
+    return json.dumps(v)
+
+
 def _line(doc: dict[str, Any]) -> str:
-    return "--- " + json.dumps(plain(doc), allow_nan=False, separators=(", ", ": ")) + "\n"
+    return "--- " + _json(plain(doc)) + "\n"
 
 
 def read_sweep_file(path: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
