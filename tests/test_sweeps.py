@@ -206,6 +206,19 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _live_in_groups(pgids: set[int]) -> list[int]:
+    """PIDs of the processes still running (not zombies) in these process groups."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] != "Z" and int(fields[2]) in pgids:
+            out.append(int(stat.parent.name))
+    return out
+
+
 def _stop(procs: list[subprocess.Popen]) -> None:
     """SIGTERM each process group we started (setsid: group id = our PID), then SIGKILL."""
     for p in procs:
@@ -257,5 +270,7 @@ def test_a_sweep_through_a_scheduler_stores_the_local_clusters_results(two_worke
             log.close()
     for p in procs:  # every process we started and its group (a worker's nanny child) gone
         assert p.poll() is not None
-        with pytest.raises(ProcessLookupError):
-            os.killpg(p.pid, 0)
+    deadline = time.monotonic() + 10.0
+    while _live_in_groups({p.pid for p in procs}) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _live_in_groups({p.pid for p in procs})
