@@ -8,8 +8,9 @@
    steps -> Fig. 13 antiwindup on/off -> Fig. 15 step series -> Fig. 16 staircases cold
    and after the warm-up; the tuner records it all to an MCAP bag. Progress is printed.
 3. Stops the graph, then computes the paper table from the bag alone, draws the figures
-   from the bag, runs the Section 6 studies offline (2 processes) and writes
-   report/report.md and report.html.
+   from the bag, runs the Section 6 studies offline as a sweep on a Dask LocalCluster
+   (nctf_bringup.sweeps, one worker per core) and writes report/report.md and
+   report.html, with the sweep's stability maps and gap figure.
 `--quick` runs the same pipeline with a reduced step series, Fig. 9 grid, warm-up and
 Section 6 grid (the test suite uses it).
 """
@@ -127,7 +128,10 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="reduced series (same pipeline)")
     ap.add_argument("--out", type=Path, default=ROOT / "report", help="report folder")
     ap.add_argument("--seed", type=int, default=1, help="laser noise seed")
-    ap.add_argument("--jobs", type=int, default=2, help="processes for Section 6")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="Dask workers for Section 6 (default: one per core)")
+    ap.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                    help="run Section 6 on an existing Dask cluster instead")
     args = ap.parse_args()
     t0 = time.monotonic()
     out = args.out.resolve()
@@ -142,9 +146,11 @@ def main() -> int:
     table = paper_table(summary)
     run_script([str(ROOT / "scripts/bag_figures.py"), str(bag), "--out", str(out / "figures")],
                t0, "figures from the bag")
+    where = (["--scheduler", args.scheduler] if args.scheduler else
+             ["--workers", str(args.workers)] if args.workers else [])
     s6 = run_script([str(ROOT / "scripts/section6_studies.py"), "--out", str(out / "section6"),
-                     "--jobs", str(args.jobs)] + (["--quick"] if args.quick else []),
-                    t0, "Section 6 studies (offline, parallel)")
+                     *where] + (["--quick"] if args.quick else []),
+                    t0, "Section 6 studies (offline sweep on Dask)")
     elapsed = time.monotonic() - t0
     figures = sorted((out / "figures").glob("*.png")) + sorted((out / "section6").glob("*.png"))
     sections = {
@@ -153,7 +159,7 @@ def main() -> int:
             f"KPu = {summary.kpu / 1e3:.3f} A s/mm; compensator {live.chosen_compensator}: "
             f"KP = {live.kp_a_s_per_m / 1e3:.3f} A s/mm, KI = {live.ki_a_per_m / 1e3:.1f} A/mm"
             f"\n{len(rows)} marked experiments in the bag ({bag.name})."),
-        "Section 6 studies (offline, on the cores)": s6.strip(),
+        "Section 6 studies (offline sweep on Dask)": s6.strip(),
         "How this was made": (
             f"`./scripts/reproduce.sh{' --quick' if args.quick else ''}` "
             f"(seed {args.seed}) in {elapsed:.0f} s on this machine."),

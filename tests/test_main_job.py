@@ -57,6 +57,9 @@ def test_report_has_figures_html_bag_and_timing(report):
     assert any((out / "figures").glob("step_*.png"))
     assert (out / "figures" / "phase_plane.png").exists()
     assert any((out / "section6").glob("*.png"))
+    # the Section 6 sweep's results file and its gap figure (nctf_bringup.sweeps)
+    assert (out / "section6" / "section6.sweep.yaml").stat().st_size > 1000
+    assert (out / "section6" / "section6_gaps.png").exists()
     assert any((out / "bags").glob("*/metadata.yaml"))
     assert re.search(r"done in \d+ s", stdout)
 
