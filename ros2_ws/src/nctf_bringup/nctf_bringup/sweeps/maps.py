@@ -200,7 +200,7 @@ def plot_antiwindup(points: Sequence[tuple[str, AntiwindupPoint]], path: Path,
         ax.plot([100 * p.overshoot_without for _, p in never], [0.97] * len(never), "^",
                 color="C3", transform=ax.get_xaxis_transform(), label="never reaches")
     ax.axhline(1.0, color="k", lw=0.5)
-    ax.axvline(9.3, color="r", lw=0.8, ls=":", label="paper: 9.3%, ratio 1")
+    ax.plot([9.3], [1.0], "*", color="r", ms=10, label="paper: 9.3%, time unchanged")
     ax.set_xlabel("overshoot without antiwindup [%]")
     ax.set_ylabel("time to reach +/-10 nm, without / with")
     ax.set_title(title, fontsize=10)
