@@ -177,6 +177,8 @@ def test_grid_names_and_values_are_checked_before_anything_runs():
         grid_sweep({"study": "antiwindup", "procedure": {"margin_of_safety": [0.5]}})
     with pytest.raises(ValueError, match="study must be one of"):
         grid_sweep({"study": "bode"})
+    example = grid_sweep(yaml.safe_load((ROOT / "scripts/grids/friction_map.yaml").read_text()))
+    assert len(example.tasks) == 66  # as its comment says
 
 
 def test_the_paper_sweeps_have_the_papers_grids():
