@@ -6,7 +6,8 @@ processes), warmed first (every worker imports the cores and steps a plant once,
 numba functions are loaded), then the whole sweep is timed from the first submission to
 the last stored result into a fresh file (``SweepOutcome.wall_time_s``; cluster start-up
 excluded, about 2-5 s here). The two runs' results must be equal, field by field, or
-the script fails. Last line, exactly:
+the script fails. Per run it prints the summed task time and how busy the workers were
+(summed task time / (workers x wall time)). Last line, exactly:
 
     bench_sweep: 1 worker X.X s, 2 workers Y.Y s, speed-up Z.ZZ, N tasks
 
@@ -64,7 +65,12 @@ def main() -> int:
                 raise SystemExit(f"{n} worker(s): {len(out.failed)} task(s) failed")
             times[n] = out.wall_time_s
             results[n] = _results(path)
-            print(f"{n} worker(s): {out.wall_time_s:.1f} s, {out.computed} tasks "
+            busy = sum(r["elapsed_s"] for r in read_sweep_file(path)[1])
+            # busy: the tasks' own time over workers x wall time; near 100% means the
+            # scheduling keeps the workers fed, and a speed-up short of 2 comes from the
+            # tasks running slower (other processes on the cores), not from idle workers
+            print(f"{n} worker(s): {out.wall_time_s:.1f} s, {out.computed} tasks, task time "
+                  f"{busy:.1f} s, workers busy {busy / (n * out.wall_time_s):.0%} "
                   f"(load average {os.getloadavg()[0]:.2f})", flush=True)
     if results[1] != results[2]:
         differ = [k for k in results[1] if results[1][k] != results[2].get(k)]
