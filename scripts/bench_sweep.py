@@ -5,7 +5,7 @@ Each run gets its own embedded LocalCluster (127.0.0.1, single-threaded worker
 processes), warmed first (every worker imports the cores and steps a plant once, so the
 numba functions are loaded), then the whole sweep is timed from the first submission to
 the last stored result into a fresh file (``SweepOutcome.wall_time_s``; cluster start-up
-excluded, about 2-5 s here). The two runs' results must be equal, field by field, or
+excluded, 1.0-1.3 s on a quiet machine). The two runs' results must be equal, field by field, or
 the script fails. Per run it prints the summed task time and how busy the workers were
 (summed task time / (workers x wall time)). Last line, exactly:
 
