@@ -9,6 +9,7 @@ the controller in NCTF mode holding position, and reads the simulator's stage/ti
 - realtime, with the recorder on: "late" is every tick k at which the answer to sample
   k-1 was not there (TimingStats.missing_commands: whether it came later or never), and
   the watchdog trips.
+Then five realtime open-loop runs on the composed stage against lockstep's alpha and K.
 The last line reads
 `bench_graph: lockstep composed X.XXx, composed+recording X.XXx, lockstep separate X.XXx,
 realtime composed late P.PP% trips N, realtime separate late P.PP% trips N`.
@@ -26,9 +27,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import rclpy
+from ballscrew_sim.plant import BallscrewPlant
 from graph import Graph
+from nctf_bringup.client import GraphClient
+from nctf_controller import experiments as ex
+from nctf_controller.stage import InProcessStage
 from nctf_msgs.msg import TimingStats
-from nctf_msgs.srv import LoadNct, SetControllerMode, StartRecording, StopRecording
+from nctf_msgs.srv import (
+    LoadNct,
+    RunOpenLoop,
+    SetControllerMode,
+    StartRecording,
+    StopRecording,
+)
 
 NCTF_HOLD = (
     (LoadNct, "controller/load_nct",
@@ -96,6 +107,28 @@ def measure(arrangement: str, time_mode: str, seconds: float, record: bool) -> R
             rclpy.try_shutdown()
 
 
+def realtime_open_loops(runs: int = 5) -> list[str]:
+    """The standard open-loop run (6 A for 0.2 s, 1.5 s recorded) `runs` times on the
+    realtime composed stage, each against the same run in lockstep on the in-process
+    core. Each run warms the stage a little (its friction energy), which the lockstep
+    run, from the cold stage, does not: K drifts up by about 1.5% a run for that."""
+    lock = ex.open_loop_experiment(InProcessStage(BallscrewPlant()), 6.0, 0.2, 1.5)
+    out = []
+    with Graph("auto", nodes=("stage", "tuner"), time_mode="realtime") as g:
+        client = GraphClient(g.domain)
+        try:
+            for i in range(runs):
+                r = client.call(RunOpenLoop, "tuner/run_open_loop", RunOpenLoop.Request(
+                    current_a=6.0, duration_s=0.2, record_s=1.5), 120)
+                out.append(f"realtime open loop {i + 1}: alpha {r.alpha_per_s:.1f} 1/s "
+                           f"({r.alpha_per_s / lock.alpha - 1:+.2%} against lockstep), "
+                           f"K {r.k_m_per_a_s * 1e3:.2f} mm/(A s) "
+                           f"({r.k_m_per_a_s / lock.K - 1:+.2%}); {r.message}")
+        finally:
+            client.close()
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--lockstep-s", type=float, default=15.0)
@@ -118,6 +151,8 @@ def main() -> int:
         print(f"realtime {arrangement} (recording): {ticks} ticks, {missing} without the "
               f"answer to the previous sample, watchdog trips {trips}; {res.recorded}",
               flush=True)
+    for line in realtime_open_loops():
+        print(line, flush=True)
     print(f"bench_graph: lockstep composed {rtf['lockstep composed']:.2f}x, "
           f"composed+recording {rtf['composed+recording']:.2f}x, "
           f"lockstep separate {rtf['lockstep separate']:.2f}x, "
