@@ -181,7 +181,9 @@ class ControllerNode(Node):
                         "the simulator is not running on this ROS_DOMAIN_ID, is held "
                         "(lockstep, between runs), or its samples do not reach this node")
         matched = self._state_sub.get_publisher_count()
-        if matched:
+        if matched and not intra_process.enabled():
+            # (composed, the stage's samples come in-process and a new subscription
+            # would add a second in-process delivery; matched here is an outside one)
             self.destroy_subscription(self._state_sub)
             self._state_sub = self._subscribe_stage()
             self._resubscribed += 1
