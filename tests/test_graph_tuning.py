@@ -21,6 +21,7 @@ import pytest
 import yaml
 from ballscrew_sim.plant import BallscrewPlant
 from graph_helpers import Graph
+from graph_helpers import graph as graph_mod
 from nctf_bringup.client import GraphClient
 from nctf_controller import experiments as ex
 from nctf_controller.procedure import ProcedureConfig, paper_table, run_procedure, summarise
@@ -39,8 +40,10 @@ SEED = 3
 
 
 @pytest.fixture(scope="module")
-def graph():
-    with Graph("auto", nodes=("stage", "tuner"), time_mode="lockstep", seed=SEED) as g:
+def graph(tmp_path_factory):
+    # logs in a folder of this module's, kept for a failure's diagnosis
+    with Graph("auto", nodes=("stage", "tuner"), time_mode="lockstep", seed=SEED,
+               run_dir=tmp_path_factory.mktemp("graph_tuning")) as g:
         client = GraphClient(g.domain)
         try:
             yield g, client
@@ -50,10 +53,14 @@ def graph():
 
 @pytest.fixture(scope="module")
 def tuned(graph):
-    _, client = graph
-    res = client.call(RunFullTuning, "tuner/run_full_tuning", RunFullTuning.Request(
-        check_stability_limit=False, run_steps=True, run_resolution_test=False,
-        step_heights_m=list(STEPS_M)))
+    g, client = graph
+    try:  # about 5 s of work in lockstep on the composed stage
+        res = client.call(RunFullTuning, "tuner/run_full_tuning", RunFullTuning.Request(
+            check_stability_limit=False, run_steps=True, run_resolution_test=False,
+            step_heights_m=list(STEPS_M)), timeout_s=120.0)
+    except TimeoutError as exc:  # what the tuner did meanwhile says which side lost it
+        raise TimeoutError(f"{exc}; the tuner's log ends:\n"
+                           f"{graph_mod.tail(g.run_dir / 'tuner.log', 8)}") from exc
     assert res.success, res.message
     return res
 
