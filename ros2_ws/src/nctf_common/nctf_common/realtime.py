@@ -42,8 +42,7 @@ def set_timer_slack(ns: int = 1) -> str:
 
 def pin_to_core(index: int = -1) -> str:
     """Pin the calling thread to one of the cores it may use: by default the last (the
-    first is where the kernel's interrupt work tends to land); a controller of its own
-    takes the first, so the two ends of the loop do not share a core."""
+    first is where the kernel's interrupt work tends to land)."""
     cores = sorted(os.sched_getaffinity(0))
     if len(cores) < 2:
         return "affinity: one core only, not pinned"

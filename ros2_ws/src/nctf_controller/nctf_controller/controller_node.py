@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 import yaml
-from nctf_common import cdr, intra_process, realtime
+from nctf_common import cdr, intra_process
 from nctf_common.node_main import run_node
 from nctf_common.qos import (
     STREAM_DEPTH,
@@ -523,22 +523,13 @@ class ControllerNode(Node):
         return SetParametersResult(successful=True)
 
 
-def tune_for_realtime(executor, node: ControllerNode, stop: threading.Event) -> None:
-    """run_first of a controller of its own: in realtime, the spinning thread gets the
-    realtime loop's OS settings, on the first core (the simulator's tick loop takes the
-    last); then the plain spin."""
-    if node.cfg["time_mode"] == "realtime":
-        for line in realtime.tune_loop_thread(core=0):
-            node.get_logger().info(f"realtime: {line}")
-
-
 def main(args=None) -> int:
     """Spin on rclpy's EventsExecutor (C++; several times less overhead per callback than
     the SingleThreadedExecutor, which decides the lockstep rate); NCTF_EXECUTOR=single
     selects the classic one."""
     single = os.environ.get("NCTF_EXECUTOR") == "single"
     return run_node(ControllerNode, SingleThreadedExecutor if single else EventsExecutor,
-                    args, spin_once_loop=not single, run_first=tune_for_realtime)
+                    args, spin_once_loop=not single)
 
 
 if __name__ == "__main__":
