@@ -42,6 +42,7 @@ import argparse
 import contextlib
 import dataclasses
 import fcntl
+import importlib.util
 import json
 import os
 import queue
@@ -130,6 +131,17 @@ SEPARATE_KEYS = ("sim", "controller", "tuner")
 
 
 # -- environment -------------------------------------------------------------------------
+def clean_shm() -> int:
+    """Remove the Fast DDS shared-memory files no live process uses (scripts/shm_clean.py:
+    a graph starts on a clean SHM transport, not on ports a killed process left);
+    returns how many."""
+    spec = importlib.util.spec_from_file_location(
+        "nctf_shm_clean", Path(__file__).resolve().with_name("shm_clean.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.clean()[0]
+
+
 def resolve_discovery(discovery: str | None) -> str:
     """One of DISCOVERY_MODES: `discovery` in any case, or for None this process's
     NCTF_DISCOVERY, else localhost."""
@@ -473,6 +485,9 @@ class Graph:
                 + "; ".join(f"pid {p}: {c}" for p, c in strays))
         run_dir = self.run_dir
         run_dir.mkdir(parents=True, exist_ok=True)
+        removed = clean_shm()
+        if removed:
+            self.log(f"removed {removed} unused Fast DDS shared-memory files (shm_clean.py)")
         self.env = ros_env(self.install, self.domain, ros_home=run_dir / "ros",
                            extra=self.extra_env, discovery=self.discovery)
         for spec in specs:

@@ -9,6 +9,8 @@ REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck disable=SC1091
 source "$REPO/scripts/env.sh"
 cd "$REPO"
+# a clean shared-memory start: Fast DDS files that killed processes left (shm_clean.py)
+python3 "$REPO/scripts/shm_clean.py" || true
 set +e
 timeout -s INT "${NCTF_TEST_TIMEOUT:-3600}" python -m pytest "$@"
 rc=$?
