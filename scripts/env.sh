@@ -67,14 +67,10 @@ export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 #   loopback            UDP on 127.0.0.1 only, no shared memory: Fast DDS with the profile
 #                       below; rmw_fastrtps reads a profile only with the SUBNET range
 #   subnet              the network: read docs/security.md first
-# Fast DDS profile: config/fastdds.xml (participant lease 5 s; docs/faults.md), or the
-# loopback profile (the same lease); a FASTRTPS_DEFAULT_PROFILES_FILE of your own is kept.
-_nctf_config="$_nctf_repo/ros2_ws/src/nctf_bringup/config"
-_nctf_profile="$_nctf_config/fastdds_loopback_udp.xml"
-case "${FASTRTPS_DEFAULT_PROFILES_FILE-}" in
-  "$_nctf_profile"|"$_nctf_config/fastdds.xml")
-    unset FASTRTPS_DEFAULT_PROFILES_FILE ;;  # ours, from an earlier sourcing: decided below
-esac
+_nctf_profile="$_nctf_repo/ros2_ws/src/nctf_bringup/config/fastdds_loopback_udp.xml"
+if [ "${FASTRTPS_DEFAULT_PROFILES_FILE-}" = "$_nctf_profile" ]; then
+  unset FASTRTPS_DEFAULT_PROFILES_FILE  # ours, from an earlier sourcing: decided again below
+fi
 export NCTF_DISCOVERY="${NCTF_DISCOVERY:-localhost}"
 if [ "$NCTF_DISCOVERY" = loopback ] && [ "$RMW_IMPLEMENTATION" != rmw_fastrtps_cpp ]; then
   echo "env.sh: NCTF_DISCOVERY=loopback is a Fast DDS profile; with $RMW_IMPLEMENTATION" \
@@ -92,17 +88,15 @@ case "$NCTF_DISCOVERY" in
     export FASTRTPS_DEFAULT_PROFILES_FILE="$_nctf_profile" ;;
   localhost)
     export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-    export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_nctf_config/fastdds.xml}"
     case "${ROS_DISTRO-}" in humble|iron) export ROS_LOCALHOST_ONLY=1 ;; esac ;;
   subnet)
-    export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
-    export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$_nctf_config/fastdds.xml}" ;;
+    export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET ;;
   *)
     echo "env.sh: NCTF_DISCOVERY must be loopback, localhost or subnet, not '$NCTF_DISCOVERY'" >&2
-    unset _nctf_profile _nctf_config
+    unset _nctf_profile
     return 1 ;;
 esac
-unset _nctf_profile _nctf_config
+unset _nctf_profile
 
 _nctf_ws="${NCTF_WS_INSTALL:-$_nctf_repo/ros2_ws/install}"
 if [ -f "$_nctf_ws/local_setup.bash" ]; then

@@ -13,7 +13,6 @@ import pytest
 from graph_helpers import REPO, graph
 
 PROFILE = REPO / "ros2_ws/src/nctf_bringup/config/fastdds_loopback_udp.xml"
-LEASE_PROFILE = REPO / "ros2_ws/src/nctf_bringup/config/fastdds.xml"
 NS = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
 
 
@@ -39,22 +38,12 @@ def test_loopback_uses_the_profile(monkeypatch):
 
 
 @pytest.mark.parametrize("mode, scope", [("localhost", "LOCALHOST"), ("subnet", "SUBNET")])
-def test_the_other_modes_use_the_project_profile_not_loopbacks(monkeypatch, mode, scope):
+def test_the_other_modes_drop_our_profile(monkeypatch, mode, scope):
     monkeypatch.setenv("FASTRTPS_DEFAULT_PROFILES_FILE", str(PROFILE))  # an earlier sourcing
     env = env_for(mode)
     assert env["NCTF_DISCOVERY"] == mode
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == scope
-    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(LEASE_PROFILE)
-
-
-@pytest.mark.parametrize("profile", [LEASE_PROFILE, PROFILE])
-def test_both_profiles_give_participants_a_5_s_lease(profile):
-    root = ET.parse(profile).getroot()
-    (participant,) = root.findall("f:participant", NS)
-    assert participant.get("is_default_profile") == "true"
-    disc = participant.find("f:rtps/f:builtin/f:discovery_config", NS)
-    assert disc.findtext("f:leaseDuration/f:sec", namespaces=NS) == "5"
-    assert disc.findtext("f:leaseAnnouncement/f:sec", namespaces=NS) == "1"
+    assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in env
 
 
 def test_a_profile_of_ones_own_is_kept_outside_loopback(monkeypatch, tmp_path):
@@ -70,7 +59,7 @@ def test_loopback_without_fast_dds_falls_back_to_localhost(monkeypatch):
     env = env_for("loopback")
     assert env["NCTF_DISCOVERY"] == "localhost"
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    assert env.get("FASTRTPS_DEFAULT_PROFILES_FILE") != str(PROFILE)
+    assert "FASTRTPS_DEFAULT_PROFILES_FILE" not in env
 
 
 def test_an_unknown_mode_is_refused_by_name():

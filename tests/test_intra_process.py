@@ -65,16 +65,12 @@ def _properties(part: ET.Element) -> dict[str, str]:
             for p in part.findall("f:rtps/f:propertiesPolicy/f:properties/f:property", NS)}
 
 
-def test_the_composed_profile_adds_ignore_local_endpoints_and_keeps_the_lease(tmp_path):
-    for base in (CONFIG / "fastdds.xml", CONFIG / "fastdds_loopback_udp.xml"):
-        out = composed_profile(str(base), tmp_path)
-        part = _default_participant(out)
-        assert _properties(part) == {"fastdds.ignore_local_endpoints": "true"}
-        lease = part.findtext("f:rtps/f:builtin/f:discovery_config/f:leaseDuration/f:sec",
-                              namespaces=NS)
-        assert lease == "5"
-        if "loopback" in base.name:  # the transports of the base stay as they were
-            assert part.findtext("f:rtps/f:useBuiltinTransports", namespaces=NS) == "false"
+def test_the_composed_profile_adds_ignore_local_endpoints_and_keeps_the_base(tmp_path):
+    base = CONFIG / "fastdds_loopback_udp.xml"  # NCTF_DISCOVERY=loopback's profile
+    part = _default_participant(composed_profile(str(base), tmp_path))
+    assert _properties(part) == {"fastdds.ignore_local_endpoints": "true"}
+    # the transports of the base stay as they were
+    assert part.findtext("f:rtps/f:useBuiltinTransports", namespaces=NS) == "false"
 
 
 def test_the_composed_profile_without_a_base_is_a_profile_of_its_own(tmp_path):
@@ -83,7 +79,7 @@ def test_the_composed_profile_without_a_base_is_a_profile_of_its_own(tmp_path):
 
 
 def test_a_property_already_there_is_not_doubled(tmp_path):
-    once = composed_profile(str(CONFIG / "fastdds.xml"), tmp_path)
+    once = composed_profile(str(CONFIG / "fastdds_loopback_udp.xml"), tmp_path)
     twice = composed_profile(str(once), tmp_path)
     props = _default_participant(twice).findall(
         "f:rtps/f:propertiesPolicy/f:properties/f:property", NS)

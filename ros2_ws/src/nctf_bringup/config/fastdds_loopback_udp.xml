@@ -5,8 +5,6 @@
   127.0.0.1, discovery by unicast to the well-known ports of 127.0.0.1, no multicast) and
   has no shared-memory transport, so no other host can reach it.
 
-  The participant lease is fastdds.xml's (5 s, announced every 1 s).
-
   ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (the default mode) cannot give that: with it
   rmw_fastrtps installs its own transports (shared memory plus UDP bound to every
   interface) over any profile. rmw_fastrtps uses this profile's transports only with
@@ -27,10 +25,6 @@
       <userTransports><transport_id>loopback_udp</transport_id></userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
       <builtin>
-        <discovery_config>
-          <leaseDuration><sec>5</sec></leaseDuration>
-          <leaseAnnouncement><sec>1</sec></leaseAnnouncement>
-        </discovery_config>
         <!-- a unicast locator keeps the default multicast one from being made -->
         <metatrafficUnicastLocatorList><locator/></metatrafficUnicastLocatorList>
         <initialPeersList>

@@ -20,12 +20,11 @@ Without a ROS 2 distro, ./scripts/graph.py up starts the same graph from the sam
 executables.
 """
 
-import os
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -107,12 +106,7 @@ def _separate(files, arg, seed: dict, ros_args: list[str]) -> list:
 
 
 def generate_launch_description() -> LaunchDescription:
-    # the project's Fast DDS profile (participant lease 5 s) unless one is set already
-    # (scripts/env.sh sets it, or a profile of your own)
-    profile = os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE") or str(
-        Path(get_package_share_directory("nctf_bringup")) / "config" / "fastdds.xml")
     return LaunchDescription(
         [DeclareLaunchArgument(n, default_value=d, description=h) for n, (d, h) in ARGS.items()]
-        + [SetEnvironmentVariable("FASTRTPS_DEFAULT_PROFILES_FILE", profile),
-           OpaqueFunction(function=_nodes)]
+        + [OpaqueFunction(function=_nodes)]
     )
