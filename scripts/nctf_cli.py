@@ -204,8 +204,10 @@ class Client:
 def cmd_status(c: Client, args: argparse.Namespace) -> int:
     from nctf_msgs.msg import ControllerState, StageState, TimingStats
 
-    want = [n.node_name for n in graph.NODES]
-    seen = c.graph_nodes(want[:3], args.wait)
+    # every node name once (the composed stage's spec names the simulator's node too);
+    # the simulator, controller and tuner are waited for, the optional ones are not
+    want = list(dict.fromkeys(name for n in graph.NODES for name in n.node_names))
+    seen = c.graph_nodes(["ballscrew_sim", "nctf_controller", "nctf_tuner"], args.wait)
     ours = [n for n in want if n in seen]
     out: dict = {"domain_id": args.domain_id,
                  "nodes": {n: ("up" if n in seen else "not seen") for n in want}}
