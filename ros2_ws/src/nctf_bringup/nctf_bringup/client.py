@@ -35,7 +35,7 @@ class GraphClient:
     def renew(self) -> None:
         """Go on from a new participant. Called when a reply did not come: in the lost-path
         mode (docs/faults.md) a participant that lost one reply lost every later one too
-        (a fresh clone, 2026-12-15: nine tests' calls in a row, each answered in the
+        (seen in a fresh clone: nine tests' calls in a row, each answered in the
         server's log), so keeping it would fail every call after the first. Subscriptions
         made with `subscribe` are not carried over."""
         self.close()
