@@ -569,6 +569,44 @@ class Graph:
         exe = Path(venv) / "bin" / "python"
         return str(exe) if exe.exists() else "python3"
 
+    # -- one node: kill, restart (the fault tests, restart_cycles.py) -------------------
+    RESTART_MARK = "--- restarted at"
+
+    def proc(self, key: str) -> Proc:
+        """The running process of node `key` (the newest, after restarts)."""
+        return next(p for p in reversed(self.procs) if p.spec.key == key)
+
+    def kill(self, key: str) -> None:
+        """SIGKILL node `key` by its PID (no clean-up on its side, as a crash)."""
+        p = self.proc(key)
+        os.kill(p.pid, signal.SIGKILL)
+        if p.popen is not None:
+            p.popen.wait(timeout=10)
+        self.procs.remove(p)
+
+    def restart(self, key: str) -> Proc:
+        """Start node `key` again with its command line and environment; its output is
+        appended to `<key>.restart.log` after a RESTART_MARK line. Stopped with the rest."""
+        spec = NODE_BY_KEY[key]
+        cmd = self.command(spec)
+        log = self.run_dir / f"{key}.restart.log"
+        with open(log, "ab") as fh:
+            fh.write(f"{self.RESTART_MARK} {time.strftime('%H:%M:%S')}\n".encode())
+            fh.flush()
+            popen = subprocess.Popen(cmd, env=self.env, stdout=fh, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, start_new_session=True,
+                                     cwd=self.run_dir)
+        p = Proc(spec, popen.pid, start_ticks(popen.pid), cmd, log, popen)
+        self.procs.append(p)
+        return p
+
+    def newest_log(self, key: str) -> str:
+        """What the newest process of node `key` has logged so far."""
+        p = self.proc(key)
+        text = p.log.read_text(errors="replace")
+        return text.rpartition(self.RESTART_MARK)[2] if p.log.name.endswith(
+            ".restart.log") else text
+
     # -- state, stop ------------------------------------------------------------------
     def alive(self) -> dict[str, bool]:
         return {p.spec.key: p.running() for p in self.procs}

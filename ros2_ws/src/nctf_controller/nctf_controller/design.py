@@ -15,7 +15,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
 __all__ = [
     "Compensator",
@@ -239,7 +238,11 @@ def macro_model(alpha: float, K: float) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 
 def _zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
-    """Zero-order-hold discretisation via the augmented matrix exponential."""
+    """Zero-order-hold discretisation via the augmented matrix exponential. (scipy is
+    imported here: the controller node imports this module for k_from_open_loop only,
+    and scipy.linalg would add 0.3 s to its start-up, a restarted controller's downtime.)"""
+    from scipy.linalg import expm
+
     n, m = B.shape
     M = np.zeros((n + m, n + m))
     M[:n, :n] = A
