@@ -6,7 +6,7 @@
 #   chosen by setup.sh), that distro is sourced; otherwise the ROS 2 Jazzy pip wheels in
 #   the venv are made visible to CMake, colcon, ament and the dynamic loader.
 # - Then the workspace overlay ros2_ws/install (or NCTF_WS_INSTALL) is sourced if built.
-# - Defaults for the DDS layer: Fast DDS, discovery on this host only (NCTF_DISCOVERY
+# - Defaults for the DDS layer: Fast DDS over UDP on 127.0.0.1 only (NCTF_DISCOVERY
 #   below). Set ROS_DOMAIN_ID yourself to keep separate graphs apart.
 
 _nctf_repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -62,16 +62,16 @@ fi
 
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 # Discovery scope (docs/security.md), NCTF_DISCOVERY:
-#   localhost (default) rmw's ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: peers on this host
-#                       only, over shared memory and UDP sockets bound to every interface
-#   loopback            UDP on 127.0.0.1 only, no shared memory: Fast DDS with the profile
+#   loopback (default)  UDP on 127.0.0.1 only, no shared memory: Fast DDS with the profile
 #                       below; rmw_fastrtps reads a profile only with the SUBNET range
+#   localhost           rmw's ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: peers on this host
+#                       only, over shared memory and UDP sockets bound to every interface
 #   subnet              the network: read docs/security.md first
 _nctf_profile="$_nctf_repo/ros2_ws/src/nctf_bringup/config/fastdds_loopback_udp.xml"
 if [ "${FASTRTPS_DEFAULT_PROFILES_FILE-}" = "$_nctf_profile" ]; then
   unset FASTRTPS_DEFAULT_PROFILES_FILE  # ours, from an earlier sourcing: decided again below
 fi
-export NCTF_DISCOVERY="${NCTF_DISCOVERY:-localhost}"
+export NCTF_DISCOVERY="${NCTF_DISCOVERY:-loopback}"
 if [ "$NCTF_DISCOVERY" = loopback ] && [ "$RMW_IMPLEMENTATION" != rmw_fastrtps_cpp ]; then
   echo "env.sh: NCTF_DISCOVERY=loopback is a Fast DDS profile; with $RMW_IMPLEMENTATION" \
        "discovery is NCTF_DISCOVERY=localhost instead" >&2

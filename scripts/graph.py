@@ -76,10 +76,10 @@ _ROS_VARS = (
     "NCTF_WS_INSTALL", "ROS_LOCALHOST_ONLY", "ROS_AUTOMATIC_DISCOVERY_RANGE",
     "NCTF_DISCOVERY",
 )
-DISCOVERY_MODES = ("localhost", "loopback", "subnet")
-"""scripts/env.sh's NCTF_DISCOVERY values (docs/security.md): localhost (the default) is
-rmw's LOCALHOST range; loopback is UDP on 127.0.0.1 only, without Fast DDS's shared
-memory; subnet reaches the network."""
+DISCOVERY_MODES = ("loopback", "localhost", "subnet")
+"""scripts/env.sh's NCTF_DISCOVERY values (docs/security.md): loopback (the default) is
+UDP on 127.0.0.1 only, without Fast DDS's shared memory; localhost is rmw's LOCALHOST
+range; subnet reaches the network."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -144,8 +144,8 @@ def clean_shm() -> int:
 
 def resolve_discovery(discovery: str | None) -> str:
     """One of DISCOVERY_MODES: `discovery` in any case, or for None this process's
-    NCTF_DISCOVERY, else localhost."""
-    mode = (discovery or os.environ.get("NCTF_DISCOVERY") or "localhost").lower()
+    NCTF_DISCOVERY, else loopback."""
+    mode = (discovery or os.environ.get("NCTF_DISCOVERY") or "loopback").lower()
     if mode not in DISCOVERY_MODES:
         raise ValueError(f"discovery must be one of {DISCOVERY_MODES}, not {mode!r}")
     return mode
@@ -160,7 +160,7 @@ def ros_env(
 ) -> dict[str, str]:
     """The environment scripts/env.sh gives, overlaying `install` (None: no workspace),
     with `discovery` (one of DISCOVERY_MODES; None: this process's NCTF_DISCOVERY, else
-    localhost), built from a copy of this process's environment without its ROS variables."""
+    loopback), built from a copy of this process's environment without its ROS variables."""
     discovery = resolve_discovery(discovery)
     base = {k: v for k, v in os.environ.items() if k not in _ROS_VARS}
     base["NCTF_WS_INSTALL"] = str(install) if install is not None else "/nonexistent"
@@ -810,7 +810,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="workspace install folder (default: ros2_ws/install)")
     ap.add_argument("--discovery", default=None, choices=DISCOVERY_MODES,
                     help="scripts/env.sh's NCTF_DISCOVERY (default: $NCTF_DISCOVERY, else "
-                         "localhost)")
+                         "loopback)")
     sub = ap.add_subparsers(dest="command", required=True)
     up = sub.add_parser("up", help="start the graph and wait until it is ready")
     up.add_argument("--record", action="store_true",

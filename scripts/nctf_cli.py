@@ -110,8 +110,8 @@ def print_response(res, args: argparse.Namespace) -> int:
 
 # -- the client ------------------------------------------------------------------------
 class Client:
-    """One participant (nctf_bringup.client.GraphClient: deadlines, idempotent services
-    asked again); clear errors when the graph is not there."""
+    """One participant (nctf_bringup.client.GraphClient: each request sent once, with a
+    deadline); clear errors when the graph is not there."""
 
     def __init__(self, args: argparse.Namespace) -> None:
         from nctf_bringup.client import GraphClient
@@ -469,7 +469,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--run-dir", help="graph.py's run dir, for hints (default .run/domain-D)")
     ap.add_argument("--discovery", default=None, choices=graph.DISCOVERY_MODES,
                     help="scripts/env.sh's NCTF_DISCOVERY (default: $NCTF_DISCOVERY, else "
-                         "localhost)")
+                         "loopback)")
     ap.add_argument("--timeout", type=float, default=None,
                     help="deadline for the answer (s); each command has its own default")
     ap.add_argument("--wait", type=float, default=5.0,

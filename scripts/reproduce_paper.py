@@ -28,11 +28,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
 
-import yaml  # noqa: E402
 from graph import Graph  # noqa: E402
 from nctf_bringup.client import GraphClient  # noqa: E402
 from nctf_bringup.paper_report import summary_from_bag, write_report  # noqa: E402
 from nctf_controller.procedure import ProcedureConfig, format_table, paper_table  # noqa: E402
+from nctf_msgs.msg import Progress  # noqa: E402
 from nctf_msgs.srv import RunFullTuning  # noqa: E402
 
 
@@ -61,22 +61,14 @@ def run_graph(out: Path, seed: int, quick: bool, t0: float) -> tuple[Path, RunFu
                run_dir=out / "logs", log=lambda line: say(t0, line)) as g:
         say(t0, f"graph up on ROS_DOMAIN_ID={g.domain}; running the full tuning")
         client = GraphClient(g.domain)
-        log = LogFollower(out / "logs" / "tuner.log", lambda line: say(t0, "  " + line))
-        results = out / "results"
-
-        def finished() -> bool:
-            log.poll()
-            return any(results.glob("*run_full_tuning.yaml"))
-
+        client.subscribe(Progress, "tuner/progress",
+                         lambda m: say(t0, f"  [{m.experiment} {m.fraction * 100:3.0f}%] "
+                                           f"{m.message}"), 100)
         try:
             res = client.call(RunFullTuning, "tuner/run_full_tuning", tuning_request(quick),
-                              timeout_s=3600.0, poll=finished)
+                              timeout_s=3600.0)
         finally:
             client.close()
-        log.poll()
-        if res is None:
-            say(t0, "the tuner's response was lost in DDS; using its saved result instead")
-            res = response_from_file(sorted(results.glob("*run_full_tuning.yaml"))[-1])
     say(t0, "graph stopped")
     if not res.success:
         raise SystemExit(f"full tuning failed: {res.message} (logs in {out / 'logs'})")
@@ -84,33 +76,6 @@ def run_graph(out: Path, seed: int, quick: bool, t0: float) -> tuple[Path, RunFu
     if not found:
         raise SystemExit(f"no bag was recorded under {bags}")
     return found[-1], res
-
-
-class LogFollower:
-    """Prints the tuner's progress lines as they appear in its log file (independent of
-    DDS, so the main job shows progress even when the graph is saturated)."""
-
-    def __init__(self, path: Path, show) -> None:
-        self.path, self.show, self.pos = path, show, 0
-
-    def poll(self) -> None:
-        if not self.path.exists():
-            return
-        with self.path.open() as f:
-            f.seek(self.pos)
-            for line in f:
-                if "[run_full_tuning" in line:
-                    self.show(line.split("]: ", 1)[-1].strip())
-            self.pos = f.tell()
-
-
-def response_from_file(path: Path) -> RunFullTuning.Response:
-    """The parts of the full-tuning response the report uses, from the tuner's YAML."""
-    d = yaml.safe_load(path.read_text())
-    c = d["compensators"][-1]
-    return RunFullTuning.Response(
-        success=True, message=f"from {path.name}", chosen_compensator=c["name"],
-        kp_a_s_per_m=c["kp"], ki_a_per_m=c["ki"])
 
 
 def run_script(args: list[str], t0: float, what: str) -> str:

@@ -5,8 +5,8 @@
     python scripts/soak.py --stage-seconds 600        # the 10-minute soak (issue 8)
     python scripts/soak.py --stage-seconds 20 --json  # the short version the tests run
 
-Starts simulator, controller, tuner and recorder on a private domain (localhost only),
-puts the controller in NCTF mode, records every topic and steps the reference between
+Starts the graph (the composed stage and the tuner; --separate: simulator, controller,
+tuner and recorder as processes of their own) on a private domain, puts the controller in NCTF mode, records every topic and steps the reference between
 two positions every --step-s of stage time. Prints, per process, the resident memory
 (VmRSS) after the first 10 % of the run (warm-up: imports, DDS pools, first bag chunks)
 and at the end; the messages the simulator and controller published (one per sample and
@@ -43,41 +43,36 @@ def rss_kb(pid: int) -> int:
 
 
 class StageClock:
-    """The stage's /clock and stage/timing as heard by a Listener of its own (renewed
-    when silent for `silence_s`, the lost-path mode of docs/faults.md, which once left the
-    soak waiting for /clock without end; TimeoutError after `tries` renewals: the stage
-    has stopped)."""
+    """The stage's /clock and stage/timing, on a participant of the soak's own;
+    TimeoutError when /clock is silent for `silence_s` of wall time (the stage has
+    stopped), so that the soak never waits without end."""
 
-    def __init__(self, domain: int, silence_s: float = 15.0, tries: int = 3) -> None:
-        from nctf_bringup.client import Listener
+    def __init__(self, domain: int, silence_s: float = 30.0) -> None:
+        from nctf_bringup.client import GraphClient
         from nctf_msgs.msg import TimingStats
         from rosgraph_msgs.msg import Clock
 
+        self.silence_s = silence_s
         self.t: float | None = None  # newest stage time heard [s]
+        self.heard_wall = time.monotonic()
         self.timing: list = []
-        self.listener = Listener(
-            domain, [(Clock, "/clock", self._on_clock, 10),
-                     (TimingStats, "stage/timing", self.timing.append, 100)],
-            silence_s, tries, "soak_clock",
-            log=lambda msg: print(f"soak: {msg}", file=sys.stderr, flush=True))
+        self.client = GraphClient(domain, "soak_clock")
+        self.client.subscribe(Clock, "/clock", self._on_clock, 10)
+        self.client.subscribe(TimingStats, "stage/timing", self.timing.append, 100)
 
     def _on_clock(self, m) -> None:
         self.t = m.clock.sec + m.clock.nanosec * 1e-9
-
-    @property
-    def renewals(self) -> int:
-        return self.listener.renewals
+        self.heard_wall = time.monotonic()
 
     def poll(self, timeout_s: float) -> None:
-        """Serve this client's callbacks for up to timeout_s; renew it if silent."""
-        try:
-            self.listener.poll(timeout_s)
-        except TimeoutError as exc:
+        """Serve this client's callbacks for up to timeout_s."""
+        self.client.executor.spin_once(timeout_sec=timeout_s)
+        if time.monotonic() - self.heard_wall > self.silence_s:
             heard = f"{self.t:.3f} s" if self.t is not None else "never heard"
-            raise TimeoutError(f"{exc} (stage time {heard})") from None
+            raise TimeoutError(f"no /clock for {self.silence_s:g} s (stage time {heard})")
 
     def close(self) -> None:
-        self.listener.close()
+        self.client.close()
 
 
 def check_bag(bag: Path) -> dict:
@@ -129,6 +124,9 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=None, help="folder for the bag and logs")
     ap.add_argument("--keep-bag", action="store_true")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--separate", action="store_true",
+                    help="simulator, controller and recorder as processes of their own "
+                         "(default: the composed stage)")
     args = ap.parse_args()
     out = args.out or Path(tempfile.mkdtemp(prefix="nctf-soak-"))
     out.mkdir(parents=True, exist_ok=True)
@@ -142,8 +140,8 @@ def main() -> int:
     from nctf_msgs.srv import LoadNct, SetControllerMode, StartRecording, StopRecording
 
     report: dict = {"stage_seconds": args.stage_seconds}
-    with Graph("auto", nodes=("sim", "controller", "tuner", "recorder"),
-               time_mode="lockstep", run_dir=out / "run",
+    with Graph("auto", nodes=("sim", "controller", "tuner", "recorder") if args.separate
+               else ("stage", "tuner"), time_mode="lockstep", run_dir=out / "run",
                ready_timeout_s=120) as g:
         pids = {p.spec.key: p.pid for p in g.procs}
         client = GraphClient(g.domain)
@@ -190,7 +188,6 @@ def main() -> int:
                                StopRecording.Request(bag_path=str(bag)), 120)
             assert stop.success, stop.message
             report.update(wall_s=wall, real_time_factor=(clock.t - t_start) / wall,
-                          clock_renewals=clock.renewals,
                           steps=steps, rss_start_kb=rss_start, rss_end_kb=rss_end,
                           recorder_stop=stop.message, bag_message_count=stop.message_count,
                           sim_samples=clock.timing[-1].samples if clock.timing else None,

@@ -1,61 +1,23 @@
 """Helpers for the fault tests: kill and restart one node of a running Graph, and watch
 the per-sample topics from the test process (raw CDR, KEEP_ALL, so nothing is missed).
 
-Processes are killed and restarted by PID only; a restarted node joins `graph.procs`,
-so the Graph stops it with the others, pass or fail.
+Processes are killed and restarted by PID only (Graph.kill, Graph.restart); a restarted
+node joins `graph.procs`, so the Graph stops it with the others, pass or fail.
 """
 
 from __future__ import annotations
 
-import os
 import re
-import signal
-import subprocess
 import threading
 import time
-import warnings
-from collections.abc import Callable
 
-from graph_helpers import graph as graph_mod
 from nctf_common.cdr import read_current_command, read_stage_state
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-RESTART_MARK = "--- restarted by the test at"
 RAW_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 
 
-def proc(g, key: str):
-    return next(p for p in g.procs if p.spec.key == key)
-
-
-def tuner_reports(g, experiment: str) -> list[str]:
-    """The experiment's final messages in the tuner's log (its 100% progress lines), in
-    order: what the tuner answered, for calls whose reply was lost (docs/faults.md)."""
-    log = (g.run_dir / "tuner.log").read_text(errors="replace")
-    return re.findall(rf"\[{experiment} 100%\] (.*)", log)
-
-
-def tuner_reported(g, experiment: str) -> str:
-    """The experiment's last final message in the tuner's log, "" if none yet."""
-    got = tuner_reports(g, experiment)
-    return got[-1] if got else ""
-
-
-def tuner_call(g, client, srv, name: str, request, timeout_s: float) -> tuple[bool, str]:
-    """(success, message) of a tuner experiment: from its reply, or, when the reply is
-    lost, from the tuner's own final message for this call (a refusal is logged as it is
-    answered). The experiment is never asked twice."""
-    experiment = name.removeprefix("tuner/")
-    before = len(tuner_reports(g, experiment))
-    res = client.call(srv, name, request, timeout_s,
-                      poll=lambda: len(tuner_reports(g, experiment)) > before)
-    if res is not None:
-        return res.success, res.message
-    message = tuner_reports(g, experiment)[before]
-    return message.startswith(f"{experiment} done"), message  # else refused, failed, cancelled
-
-
-def open_loop_and_design(g, client) -> None:
+def open_loop_and_design(client) -> None:
     """The tuner's set-up experiments for step tests: an open-loop run (its NCT) and
     compensators designed from the paper's KPu (2.4 A s/mm)."""
     from nctf_msgs.srv import DesignCompensators, RunOpenLoop
@@ -64,83 +26,21 @@ def open_loop_and_design(g, client) -> None:
             (RunOpenLoop, "run_open_loop", RunOpenLoop.Request(), 120),
             (DesignCompensators, "design_compensators",
              DesignCompensators.Request(kpu_a_s_per_mm=2.4), 60)):
-        res = client.call(srv, f"tuner/{name}", req, timeout_s,
-                          poll=lambda name=name: bool(tuner_reported(g, name)))
-        message = res.message if res is not None else tuner_reported(g, name)
-        assert message.startswith(f"{name} done"), message
-
-
-def kill(g, key: str) -> None:
-    """SIGKILL one node (no clean-up on its side, as a crash), by its PID."""
-    p = proc(g, key)
-    os.kill(p.pid, signal.SIGKILL)
-    if p.popen is not None:
-        p.popen.wait(timeout=10)
-    g.procs.remove(p)
-
-
-def restart(g, key: str) -> None:
-    """Start the node `key` again with the same command line and environment."""
-    spec = graph_mod.NODE_BY_KEY[key]
-    cmd = g.command(spec)
-    log = g.run_dir / f"{key}.restart.log"
-    with open(log, "ab") as fh:
-        fh.write(f"{RESTART_MARK} {time.strftime('%H:%M:%S')}\n".encode())
-        fh.flush()
-        popen = subprocess.Popen(cmd, env=g.env, stdout=fh, stderr=subprocess.STDOUT,
-                                 stdin=subprocess.DEVNULL, start_new_session=True,
-                                 cwd=g.run_dir)
-    g.procs.append(graph_mod.Proc(spec, popen.pid, graph_mod.start_ticks(popen.pid), cmd,
-                                  log, popen))
-
-
-def newest_start_log(g, key: str) -> str:
-    """What the newest process of node `key` has logged: its restart log from the last
-    start on (restart() appends each start to one file), or its first log if never
-    restarted."""
-    log = g.run_dir / f"{key}.restart.log"
-    if not log.exists():
-        return proc(g, key).log.read_text(errors="replace")
-    return log.read_text(errors="replace").rpartition(RESTART_MARK)[2]
+        res = client.call(srv, f"tuner/{name}", req, timeout_s)
+        assert res.success, res.message
 
 
 def controller_link_report(g) -> str:
     """Which link of the loop a restarted controller is missing, from the nodes' own
     words: its "first stage sample" line (it hears the stage) and the simulator's
     "commands resumed" lines (the stage hears it)."""
-    heard = re.findall(r"first stage sample: .*", newest_start_log(g, "controller"))
-    sim = proc(g, "sim").log.read_text(errors="replace")
+    heard = re.findall(r"first stage sample: .*", g.newest_log("controller"))
+    sim = g.proc("sim").log.read_text(errors="replace")
     resumed = re.findall(r"commands (?:resumed|started): .*", sim)
     return (f"the new controller logged {heard[0]!r}" if heard else
             "the new controller logged no stage sample (it hears nothing from the "
             "simulator)") + "; the simulator's last commands line: " + (
             repr(resumed[-1]) if resumed else "none")
-
-
-def restart_until(g, key: str, spin_until_fn, after_start: Callable[[], Callable[[], bool]],
-                  what: str, patience_s: float = 60.0, timeout_s: float = 120.0) -> None:
-    """Restart node `key` and spin (spin_until_fn(cond, timeout_s, what)) until the
-    condition that `after_start()` returns holds.
-
-    A replacement that shows nothing in `patience_s` is killed and started once more,
-    with a warning giving what the logs say (controller_link_report): over shared memory
-    Fast DDS can leave a process that replaces a SIGKILLed one without data
-    (eProsima/Fast-DDS #5053, #5469; docs/faults.md). What is tested is that a restart
-    resumes the graph; a second deaf replacement fails the test with the report."""
-    for start in (1, 2):
-        restart(g, key)
-        cond = after_start()
-        try:
-            spin_until_fn(cond, patience_s if start == 1 else timeout_s, what)
-            return
-        except TimeoutError as exc:
-            said = controller_link_report(g) if key == "controller" else \
-                newest_start_log(g, key)[-500:]
-            if start == 2:
-                raise TimeoutError(f"{exc}, after a second restart too; {said}") from None
-            warnings.warn(f"{exc} after restarting {key}; {said}; killing it and starting "
-                          "another", RuntimeWarning, stacklevel=2)
-            kill(g, key)
 
 
 def open_loop_in_background(domain: int, record_s: float, started_within_s: float = 90.0,
@@ -184,15 +84,6 @@ def open_loop_in_background(domain: int, record_s: float, started_within_s: floa
     return th, out
 
 
-def spin_until(client, cond, timeout_s: float, what: str) -> None:
-    """Spin `client` (a GraphClient) until cond() holds; TimeoutError naming `what`."""
-    end = time.monotonic() + timeout_s
-    while not cond():
-        if time.monotonic() > end:
-            raise TimeoutError(f"{what} not seen within {timeout_s} s")
-        client.executor.spin_once(timeout_sec=0.01)
-
-
 class ControllerModes:
     """The modes controller/state reports, seen by a best-effort, shallow subscription (so
     this watcher never holds the controller back). Made before the run it watches: it
@@ -207,13 +98,13 @@ class ControllerModes:
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
         self._sub = client.node.create_subscription(
             ControllerState, "controller/state", lambda m: self.modes.add(m.mode), qos)
-        spin_until(client, lambda: bool(self.modes), heard_within_s, "a first controller/state")
+        client.spin_until(lambda: bool(self.modes), heard_within_s, "a first controller/state")
 
     def wait(self, mode: str, timeout_s: float = 90.0) -> None:
         """Return once controller/state has reported `mode` (a tuner run is going, not
         just asked for)."""
-        spin_until(self.client, lambda: mode in self.modes, timeout_s,
-                   f"controller/state with mode {mode!r}")
+        self.client.spin_until(lambda: mode in self.modes, timeout_s,
+                               f"controller/state with mode {mode!r}")
 
     def close(self) -> None:
         self.client.node.destroy_subscription(self._sub)
@@ -261,7 +152,7 @@ class StateWatch:
             self.client.executor.spin_once(timeout_sec=0.01)
 
     def spin_until(self, cond, timeout_s: float, what: str) -> None:
-        spin_until(self.client, cond, timeout_s, what)
+        self.client.spin_until(cond, timeout_s, what)
 
     def close(self) -> None:
         """Stop watching; a second call does nothing."""

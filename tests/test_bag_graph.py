@@ -146,7 +146,7 @@ def test_start_keeps_the_message_that_showed_a_stream_flowing(graph_env, tmp_pat
 
 
 def test_repeated_named_start_and_stop_succeed_and_others_are_refused(graph_env, tmp_path):
-    # A client whose start reply was lost asks again with the same bag_path: it must get
+    # A client that sends the same start again (the same bag_path) must get
     # success and the same bag, the recording going on untouched (one bag, every message
     # from its start to the stop in it); a start naming another bag, or none, while
     # recording is still refused, and the recorder goes on serving. The same for a stop
@@ -200,7 +200,7 @@ def test_repeated_named_start_and_stop_succeed_and_others_are_refused(graph_env,
             assert not stop(bag_b).success  # not the open bag: refused, still recording
             closed = stop(bag_a)
             assert closed.success and closed.bag_path == str(bag_a), closed.message
-            # a stop whose reply was lost, asked again: the same answer
+            # the same stop again: the same answer
             repeat = stop(bag_a)
             assert repeat.success and "already" in repeat.message, repeat.message
             assert (repeat.bag_path, repeat.message_count) == (

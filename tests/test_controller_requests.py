@@ -39,8 +39,9 @@ def test_a_run_too_long_to_record_is_refused_at_arming_not_in_the_sample_path():
 
 def test_a_run_id_reused_for_another_run_is_refused_and_a_retry_is_the_same_run():
     """Reusing "r" for a new run answered "already armed" with success while nothing was
-    armed, and get_run gave the old trace as if it were new. A retry of the very request
-    (its reply lost; in realtime the run may have ended meanwhile) stays a success."""
+    armed, and get_run gave the old trace as if it were new. The very request sent again
+    (in realtime the run may have ended meanwhile) stays a success: run_id makes it
+    idempotent."""
     with in_process_node(ControllerNode) as node:
         assert node._on_start_run(_request("r", 2), StartRun.Response()).success
         again = node._on_start_run(_request("r", 2), StartRun.Response())

@@ -2,17 +2,14 @@
 samples are fed to its callback as the CDR bytes the simulator sends, so nothing depends
 on DDS timing. A run armed for a start index of the old simulator must end unstarted
 with the reason, never start on the new simulator's timeline. A controller that hears no
-stage sample says so, and subscribes again while a publisher is matched."""
+stage sample says so."""
 
 from __future__ import annotations
-
-import time
 
 import pytest
 from graph_helpers import in_process_node
 from nctf_common.cdr import stage_state
 from nctf_controller.controller_node import ControllerNode
-from nctf_msgs.msg import StageState
 from nctf_msgs.srv import GetRun, StartRun
 
 
@@ -62,38 +59,13 @@ def test_a_run_armed_without_a_restart_starts_at_its_index_and_completes(control
 
 
 def test_a_controller_that_hears_no_stage_says_so_once(controller):
-    # the restarted controller of docs/faults.md heard no stage/state and logged only "up"
     (msg,) = controller.check_stage_heard()  # no simulator on this private domain
     assert "no stage/state sample" in msg and "ROS_DOMAIN_ID" in msg
+    assert controller._no_stage_timer.is_canceled()
     assert controller.check_stage_heard() == []  # once
-    assert not controller._no_stage_timer.is_canceled()  # it goes on looking
 
 
 def test_a_controller_that_heard_the_stage_does_not_warn(controller):
     feed(controller, 0)
     assert controller.check_stage_heard() == []
     assert controller._no_stage_timer.is_canceled()
-
-
-def test_a_controller_matched_to_a_silent_stage_subscribes_again_three_times(controller):
-    # a stage/state publisher that sends nothing (a held lockstep stage looks the same;
-    # the deaf replacement of docs/faults.md had a publisher matched and got nothing)
-    pub = controller.create_publisher(StageState, "stage/state", 10)
-    end = time.monotonic() + 10
-    while controller._state_sub.get_publisher_count() == 0:
-        assert time.monotonic() < end, "the publisher never matched"
-        time.sleep(0.05)
-    first = controller._state_sub
-    said = controller.check_stage_heard()
-    assert len(said) == 2 and "subscribed again (1 of 3)" in said[1], said
-    assert controller._state_sub is not first
-    assert first not in controller.subscriptions
-    for n in (2, 3):
-        end = time.monotonic() + 10
-        while controller._state_sub.get_publisher_count() == 0:
-            assert time.monotonic() < end, "the publisher never matched the new subscription"
-            time.sleep(0.05)
-        assert f"subscribed again ({n} of 3)" in controller.check_stage_heard()[0]
-    assert controller.check_stage_heard() == []  # the limit
-    assert controller._no_stage_timer.is_canceled()
-    controller.destroy_publisher(pub)

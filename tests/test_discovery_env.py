@@ -20,11 +20,12 @@ def env_for(mode: str | None) -> dict[str, str]:
     return graph.ros_env(None, 7, discovery=mode)
 
 
-def test_localhost_is_the_default(monkeypatch):
+def test_loopback_is_the_default(monkeypatch):
     monkeypatch.delenv("NCTF_DISCOVERY", raising=False)
     env = env_for(None)
-    assert env["NCTF_DISCOVERY"] == "localhost"
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert env["NCTF_DISCOVERY"] == "loopback"
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(PROFILE)
 
 
 def test_loopback_uses_the_profile(monkeypatch):

@@ -15,22 +15,18 @@ from __future__ import annotations
 
 import re
 import time
-import warnings
 
 import pytest
 from fault_helpers import (
     ControllerModes,
     StateWatch,
-    kill,
+    controller_link_report,
     open_loop_in_background,
-    proc,
-    restart,
-    restart_until,
     wait_service,
 )
 from graph_helpers import Graph
 from nctf_bringup.bag.reader import BagReader
-from nctf_bringup.client import GraphClient, Listener
+from nctf_bringup.client import GraphClient
 from nctf_msgs.msg import TimingStats
 from nctf_msgs.srv import (
     ResetStage,
@@ -45,20 +41,17 @@ WATCHDOG = 50
 
 
 class TimingWatch:
-    """stage/timing from one Listener held for the whole test (a participant of its own,
-    renewed after 10 s without a report: reports come every 0.1 s in realtime and every
-    resend in a lockstep hold). One made at the moment of asking must first be
-    discovered, which under load took more than 10 s; and a test's participant that went
-    deaf once failed the realtime controller test at its trip check, 60 s without a
-    report. Its queue is one deep, so what waits in it while the test is not spinning is
-    the latest report, never a backlog of old ones."""
+    """stage/timing on a participant of its own, held for the whole test (one made at
+    the moment of asking must first be discovered). Its queue is one deep, so what waits
+    in it while the test is not spinning is the latest report, never a backlog."""
 
     def __init__(self, domain: int) -> None:
         self.got: list[TimingStats] = []
-        self.listener = Listener(domain, [(TimingStats, "stage/timing", self.got.append, 1)],
-                                 silence_s=10.0, name="timing_watch",
-                                 log=lambda msg: warnings.warn(msg, RuntimeWarning,
-                                                               stacklevel=4))
+        self.client = GraphClient(domain, "timing_watch")
+        self.client.subscribe(TimingStats, "stage/timing", self.got.append, 1)
+
+    def poll(self, timeout_s: float) -> None:
+        self.client.executor.spin_once(timeout_sec=timeout_s)
 
     def next(self, timeout_s: float = 30.0) -> TimingStats:
         """The next report published after this call began (the queued one, older, is
@@ -66,21 +59,30 @@ class TimingWatch:
         n0 = -1
         while n0 != len(self.got):
             n0 = len(self.got)
-            self.listener.poll(0.01)
+            self.poll(0.01)
         end = time.monotonic() + timeout_s
         while len(self.got) <= n0:
             assert time.monotonic() < end, f"no stage/timing report in {timeout_s} s"
-            self.listener.poll(0.05)
+            self.poll(0.05)
         return self.got[-1]
 
     def latest(self) -> TimingStats | None:
         """The newest report received so far, after taking what waits (no blocking): for
         conditions checked while another subscription is spun."""
-        self.listener.poll(0.0)
+        self.poll(0.0)
         return self.got[-1] if self.got else None
 
     def close(self) -> None:
-        self.listener.close()
+        self.client.close()
+
+
+def replaced(g, watch: StateWatch, cond, what: str, timeout_s: float = 60.0) -> None:
+    """Spin until the restarted controller shows `cond`; the failure says which link of
+    the loop is missing (controller_link_report)."""
+    try:
+        watch.spin_until(cond, timeout_s, what)
+    except TimeoutError as exc:
+        raise AssertionError(f"{exc}: {controller_link_report(g)}") from None
 
 
 def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_resumes():
@@ -98,7 +100,7 @@ def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_re
             # (its subscription matched: the newest command is known after the kill)
             watch.spin_until(lambda: sum(1 for s in watch.states if s[2] > 0.2) > 250
                              and len(watch.commands) > 100, 30, "the move")
-            kill(g, "controller")
+            g.kill("controller")
             t_kill = time.monotonic()
             watch.spin(1.5)
             # On a loaded machine the dead controller's last commands can reach the
@@ -118,7 +120,7 @@ def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_re
             def final_trip() -> tuple[int, int, int]:
                 trips = re.findall(r"0 A at tick (\d+) \(last command, answering sample "
                                    r"(-?\d+), taken at tick (-?\d+)\)",
-                                   proc(g, "sim").log.read_text())
+                                   g.proc("sim").log.read_text())
                 return tuple(int(v) for v in trips[-1])
 
             trip, seen = final_trip(), None
@@ -173,8 +175,8 @@ def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_re
                     return answered > 1000 or len(watch.commands) - n0 > 1000
                 return resumed
 
-            restart_until(g, "controller", watch.spin_until, after_start,
-                          "commands from the new controller")
+            g.restart("controller")
+            replaced(g, watch, after_start(), "commands from the new controller")
             assert all(g.alive().values())
         finally:
             timing.close()
@@ -193,7 +195,7 @@ def test_lockstep_controller_killed_holds_and_reports_then_restart_resumes():
                               SetControllerMode.Request(mode="open_loop", current_a=0.3))
             assert res.success, res.message
             watch.spin_until(lambda: len(watch.states) > 2000, 30, "2000 samples")
-            kill(g, "controller")
+            g.kill("controller")
             # Where it holds is the simulator's own word: while nobody answers it resends
             # the sample and stage/timing every lockstep_resend_s, `samples` standing and
             # `missing_commands` growing. (This client's view may lag by thousands of
@@ -216,9 +218,9 @@ def test_lockstep_controller_killed_holds_and_reports_then_restart_resumes():
             assert {s[0] for s in held} == {k_held}, "lockstep went on without a controller"
             assert len(held) > 1, "the held sample is not resent"
             assert len({s[1] for s in held}) == 1, "the table moved while held"
-            restart_until(g, "controller", watch.spin_until,
-                          lambda: lambda: watch.states[-1][0] > k_held + 1000,
-                          "lockstep resuming with the new controller")
+            g.restart("controller")
+            replaced(g, watch, lambda: watch.states[-1][0] > k_held + 1000,
+                     "lockstep resuming with the new controller")
             assert watch.states[-1][4] == ""
         finally:
             timing.close()
@@ -234,8 +236,8 @@ def test_simulator_restart_fails_the_running_experiment_clearly_and_the_next_one
             th, out = open_loop_in_background(g.domain, record_s=20.0)
             modes.wait("open_loop")  # the run is going
             modes.close()
-            kill(g, "sim")
-            restart(g, "sim")
+            g.kill("sim")
+            g.restart("sim")
             th.join(timeout=150)
             assert not th.is_alive()
             res = out["res"]
@@ -280,14 +282,14 @@ def test_tuner_killed_mid_run_leaves_the_lockstep_stage_held_after_the_run_until
             modes.close()
             # the run's first sample: the one after the tuner's reset (the simulator logs it)
             k_start = int(re.findall(r"sample (\d+) \(held\)",
-                                     proc(g, "sim").log.read_text())[-1])
+                                     g.proc("sim").log.read_text())[-1])
             # and going: the tuner's stage/run_until follows start_run, and a controller
             # answering the held stage's resent sample reports open_loop before it
             end = time.monotonic() + 60
             while index() <= k_start + 1:
                 assert time.monotonic() < end, "the run's stage/run_until never came"
                 time.sleep(0.05)
-            kill(g, "tuner")
+            g.kill("tuner")
             end, last, still_since = time.monotonic() + 120, -1, time.monotonic()
             while time.monotonic() - still_since < 2.0:
                 assert time.monotonic() < end, "the stage never held after the run"
@@ -300,7 +302,7 @@ def test_tuner_killed_mid_run_leaves_the_lockstep_stage_held_after_the_run_until
             res = client.call(Trigger, "stage/release", Trigger.Request(), 30)
             assert res.success and "released" in res.message, res.message
             wait_moving_past(last, "after stage/release")
-            restart(g, "tuner")
+            g.restart("tuner")
             # a new participant: this one still knows the killed tuner's service (no
             # goodbye after SIGKILL), and a request sent on that alone is lost
             fresh = GraphClient(g.domain, "after_tuner_restart")
@@ -336,7 +338,7 @@ def test_recorder_killed_mid_recording_leaves_a_readable_bag_with_bounded_report
                         SetControllerMode.Request(mode="open_loop", current_a=0.0))
             time.sleep(5.0)
             k_kill = timing.next().samples
-            kill(g, "recorder")
+            g.kill("recorder")
             time.sleep(0.5)
             k_after = timing.next().samples  # the stage was at most here at the kill
         finally:

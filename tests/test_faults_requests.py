@@ -25,7 +25,6 @@ from fault_helpers import (
     StateWatch,
     open_loop_and_design,
     open_loop_in_background,
-    tuner_call,
 )
 from graph_helpers import Graph, dds_footprint, group_members
 from nctf_bringup.client import GraphClient
@@ -64,10 +63,8 @@ def graph(tmp_path_factory):
         client = GraphClient(g.domain)
         try:
             # an NCT and compensators (no full tuning: minutes), so that step requests get
-            # as far as their travel checks. An experiment is never asked twice; a lost
-            # reply (a fresh clone once: the tuner done in 3.2 s, no answer in 120 s) is
-            # read from the tuner's own final message instead.
-            open_loop_and_design(g, client)
+            # as far as their travel checks
+            open_loop_and_design(client)
             yield g, client
         finally:
             client.close()
@@ -114,13 +111,9 @@ def assert_idle_and_safe(g, client) -> None:
 def test_unsafe_requests_are_refused_with_a_reason_and_leave_the_stage_idle(
         graph, srv, name, kwargs, reason):
     g, client = graph
-    if name.startswith("tuner/"):
-        success, message = tuner_call(g, client, srv, name, srv.Request(**kwargs), 60.0)
-    else:  # controller/start_run: retried from a new participant if the reply is lost
-        res = client.call(srv, name, srv.Request(**kwargs), 60.0)
-        success, message = res.success, res.message
-    assert not success
-    assert reason in message, message
+    res = client.call(srv, name, srv.Request(**kwargs), 60.0)
+    assert not res.success
+    assert reason in res.message, res.message
     assert_idle_and_safe(g, client)
 
 
@@ -129,10 +122,10 @@ def test_a_second_experiment_while_one_runs_is_refused_naming_the_first(graph):
     modes = ControllerModes(client)  # before the run: it lasts about 3 s
     th, out = open_loop_in_background(g.domain, record_s=3.0)
     try:
-        success, message = tuner_call(g, client, RunStep, "tuner/run_step",
-                                      RunStep.Request(relative=True, step_m=1e-6), 30)
-        assert not success
-        assert "busy" in message and "run_open_loop" in message, message
+        res = client.call(RunStep, "tuner/run_step",
+                          RunStep.Request(relative=True, step_m=1e-6), 30)
+        assert not res.success
+        assert "busy" in res.message and "run_open_loop" in res.message, res.message
         # the tuner arms its run after "started" (reset first: 250 ms once in CI, and a
         # run armed in between was taken and the experiment refused); wait for it to go
         modes.wait("open_loop")
@@ -308,8 +301,9 @@ def test_discovery_is_this_host_only_and_per_domain(graph):
 
 def test_loopback_discovery_binds_127_0_0_1_only_and_maps_no_shared_memory(tmp_path):
     """NCTF_DISCOVERY=loopback: every UDP socket of the node is bound to 127.0.0.1 and it
-    maps no Fast DDS shared-memory file, so nothing from another host can reach it; the
-    default (rmw's LOCALHOST) binds 0.0.0.0 and uses shared memory."""
+    maps no Fast DDS shared-memory file, so nothing from another host can reach it;
+    rmw's LOCALHOST range (NCTF_DISCOVERY=localhost) binds 0.0.0.0 and uses shared
+    memory."""
     footprints = {}
     for mode in ("loopback", "localhost"):
         with Graph("auto", nodes=("sim",), discovery=mode, run_dir=tmp_path / mode) as g:

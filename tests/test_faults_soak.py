@@ -49,10 +49,9 @@ def test_short_soak_records_every_message_with_flat_memory(tmp_path):
         assert rep["rss_end_kb"][key] - start < 30 * 1024, (key, start, rep["rss_end_kb"])
 
 
-def test_soak_clock_listener_renews_its_participant_then_says_the_stage_is_silent():
-    # nothing publishes /clock on a private domain: each silent stretch gets a new
-    # participant, and after `tries` of them the soak fails with the reason (it once
-    # waited for /clock without end, until the test's timeout killed it)
+def test_soak_clock_says_the_stage_is_silent_instead_of_waiting_without_end():
+    # nothing publishes /clock on a private domain: the soak fails with the reason (it
+    # once waited for /clock without end, until the test's timeout killed it)
     import importlib.util
 
     from graph_helpers import domain_id
@@ -61,13 +60,12 @@ def test_soak_clock_listener_renews_its_participant_then_says_the_stage_is_silen
     soak = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(soak)
     with domain_id() as dom:
-        clock = soak.StageClock(dom, silence_s=0.3, tries=2)
+        clock = soak.StageClock(dom, silence_s=0.3)
         try:
-            with pytest.raises(TimeoutError, match="nothing on /clock, stage/timing for 0.3 s "
-                                   r"on each of 3 participants \(stage time never heard\)"):
+            with pytest.raises(TimeoutError,
+                               match=r"no /clock for 0.3 s \(stage time never heard\)"):
                 end = time.monotonic() + 30
                 while time.monotonic() < end:
                     clock.poll(0.05)
-            assert clock.renewals == 2
         finally:
             clock.close()

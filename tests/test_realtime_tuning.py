@@ -16,7 +16,6 @@ import re
 
 import pytest
 from ballscrew_sim.plant import BallscrewPlant
-from fault_helpers import tuner_reported
 from graph_helpers import Graph
 from nctf_bringup.client import GraphClient
 from nctf_controller import experiments as ex
@@ -33,20 +32,15 @@ def test_open_loop_experiment_in_realtime_completes_and_reports_missed_samples()
     with Graph("auto", nodes=("stage", "tuner"), time_mode="realtime") as g:
         client = GraphClient(g.domain)
         try:
-            # A reply can be lost on a loaded machine (docs/faults.md, seen here once in
-            # five runs beside two CPU burners, the tuner done in 2.2 s): then the
-            # tuner's own final message, from its log, is what it answered.
             res = client.call(RunOpenLoop, "tuner/run_open_loop", RunOpenLoop.Request(
-                current_a=UR_A, duration_s=TR_S, record_s=RECORD_S), 120,
-                poll=lambda: bool(tuner_reported(g, "run_open_loop")))
+                current_a=UR_A, duration_s=TR_S, record_s=RECORD_S), 120)
         finally:
             client.close()
         assert all(g.alive().values())
-        message = res.message if res is not None else tuner_reported(g, "run_open_loop")
+        message = res.message
     assert message.startswith("run_open_loop done in"), message
     k = float(re.search(r"K ([\d.]+) mm/\(A s\)", message)[1]) * 1e-3
-    if res is not None:
-        assert res.success and res.k_m_per_a_s == pytest.approx(k, abs=1e-5)
+    assert res.success and res.k_m_per_a_s == pytest.approx(k, abs=1e-5)
     assert k == pytest.approx(lockstep.K, rel=0.10)
     alpha = float(re.search(r"alpha ([\d.]+) 1/s", message)[1])
     assert alpha == pytest.approx(lockstep.alpha, rel=0.10)
@@ -56,4 +50,4 @@ def test_open_loop_experiment_in_realtime_completes_and_reports_missed_samples()
         assert int(missed[2]) == n and 0 < int(missed[1]) < n, message
         assert "use lockstep" in message
     print(f"realtime K {k * 1e3:.2f} mm/(A s) against lockstep {lockstep.K * 1e3:.2f}; "
-          f"{message}" + (" (reply lost: from the tuner's log)" if res is None else ""))
+          f"{message}")

@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 import pytest
-from fault_helpers import StateWatch, open_loop_and_design, tuner_reported
+from fault_helpers import StateWatch, open_loop_and_design
 from graph_helpers import REPO, REPO_INSTALL, Graph, RosProcess
 from nctf_bringup.client import GraphClient
 from nctf_msgs.msg import ControllerState, Progress
@@ -39,7 +39,7 @@ def graph(tmp_path_factory):
                run_dir=tmp_path_factory.mktemp("g")) as g:
         client = GraphClient(g.domain)
         try:
-            open_loop_and_design(g, client)
+            open_loop_and_design(client)
             yield g, client
         finally:
             client.close()
@@ -221,5 +221,6 @@ def test_ctrl_c_on_the_cli_cancels_the_experiment_it_started(graph, tmp_path):
     assert code == 130, out
     assert "interrupted: cancelling tuner/run_full_tuning" in out, out
     assert "interrupted, cancelled: run_full_tuning cancelled (tuner/cancel)" in out, out
-    assert tuner_reported(g, "run_full_tuning").startswith("run_full_tuning cancelled")
+    # the tuner's own word on the experiment the CLI had started
+    assert "run_full_tuning cancelled (tuner/cancel)" in (g.run_dir / "tuner.log").read_text()
     assert_free_for_the_next_call(client)

@@ -1,6 +1,10 @@
 """The workspace builds from scratch, installs what `ros2 run` needs, and fails loudly.
 
-Slow (a full colcon build, about a minute on two cores): marked `slow`.
+The interface package is checked in the install scripts/setup.sh built (from scratch on
+a fresh clone, as CI runs): building nctf_msgs a second time here took 79 s of the
+suite. The Python packages are built again from scratch into an empty folder, on top
+of that install, so that their own packaging (setup.py, entry points, ament markers) is
+what is checked. Slow: marked `slow`.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ import pytest
 from graph_helpers import (
     EXECUTABLES,
     PACKAGES,
+    REPO_INSTALL,
     WS_SRC,
     RosProcess,
     colcon_build,
@@ -29,6 +34,7 @@ pytestmark = pytest.mark.slow
 
 MSGS = ("StageState", "StageTruth", "CurrentCommand", "ControllerState",
         "PositionReference", "ExperimentMarker", "TimingStats")
+PYTHON_PACKAGES = ("nctf_common", "ballscrew_sim", "nctf_controller", "nctf_bringup")
 SRVS = ("RunOpenLoop", "FindUltimateGain", "DesignCompensators", "CheckStabilityLimit",
         "RunStep", "RunResolutionTest", "RunWarmUp", "RunFullTuning", "SetControllerMode",
         "ResetStage", "SetFrictionCondition", "LoadNct", "StartRecording", "StopRecording")
@@ -36,9 +42,11 @@ SRVS = ("RunOpenLoop", "FindUltimateGain", "DesignCompensators", "CheckStability
 
 @pytest.fixture(scope="module")
 def fresh_install(tmp_path_factory) -> Path:
-    """colcon build of ros2_ws/src into an empty folder; no other workspace in the env."""
+    """colcon build of ros2_ws/src's Python packages into an empty folder, with the set-up's
+    install (its nctf_msgs) as the only other workspace."""
     base = tmp_path_factory.mktemp("ws")
-    result = colcon_build(WS_SRC, base, ros_env(install=None))
+    result = colcon_build(WS_SRC, base, ros_env(install=REPO_INSTALL),
+                          packages=PYTHON_PACKAGES)
     assert result.returncode == 0, (
         f"colcon build failed ({result.returncode}):\n{result.stdout[-6000:]}\n"
         f"{result.stderr[-6000:]}")
@@ -48,11 +56,13 @@ def fresh_install(tmp_path_factory) -> Path:
 def test_build_from_scratch_installs_every_package_with_its_ament_index_marker(
         fresh_install):
     for pkg in PACKAGES:
-        assert (fresh_install / pkg / "share" / pkg / "package.xml").is_file()
-        marker = (fresh_install / pkg / "share" / "ament_index" / "resource_index"
+        install = REPO_INSTALL if pkg == "nctf_msgs" else fresh_install
+        assert (install / pkg / "share" / pkg / "package.xml").is_file()
+        marker = (install / pkg / "share" / "ament_index" / "resource_index"
                   / "packages" / pkg)
         assert marker.is_file(), f"ament index marker missing for {pkg}"
-    rosidl = (fresh_install / "nctf_msgs" / "share" / "ament_index" / "resource_index"
+    assert not (fresh_install / "nctf_msgs").exists()  # only what was asked was built
+    rosidl = (REPO_INSTALL / "nctf_msgs" / "share" / "ament_index" / "resource_index"
               / "rosidl_interfaces" / "nctf_msgs")
     listed = rosidl.read_text().split()
     assert {f"msg/{m}.msg" for m in MSGS} <= set(listed)
@@ -67,7 +77,7 @@ def test_executables_are_installed_under_lib_pkg_where_ros2_run_looks(fresh_inst
             assert os.access(path, os.X_OK), f"{path} not executable"
 
 
-def test_generated_message_and_service_types_import_in_a_fresh_process(fresh_install):
+def test_generated_message_and_service_types_import_in_a_fresh_process():
     code = textwrap.dedent(f"""
         import array, json, importlib
         msg = importlib.import_module("nctf_msgs.msg")
@@ -88,12 +98,12 @@ def test_generated_message_and_service_types_import_in_a_fresh_process(fresh_ins
             "sample_index": s.sample_index,
         }}))
     """)
-    env = ros_env(install=fresh_install)
+    env = ros_env(install=REPO_INSTALL)
     out = subprocess.run([python_exe(), "-c", code], env=env, capture_output=True,
                          text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     info = json.loads(out.stdout.strip().splitlines()[-1])
-    assert info["file"].startswith(str(fresh_install)), "imported a different nctf_msgs"
+    assert info["file"].startswith(str(REPO_INSTALL)), "imported a different nctf_msgs"
     assert info["mode"] == "p_nctf"
     assert info["curve_is_array"] is True
     assert info["success_default"] is False
@@ -104,7 +114,7 @@ def test_installed_sim_node_starts_a_node_visible_from_another_process(
         fresh_install, tmp_path):
     exe = fresh_install / "ballscrew_sim" / "lib" / "ballscrew_sim" / "sim_node"
     with domain_id() as dom:
-        env = ros_env(install=fresh_install, domain=dom, ros_home=tmp_path / "ros")
+        env = ros_env(install=REPO_INSTALL, domain=dom, ros_home=tmp_path / "ros")
         with RosProcess([str(exe)], env, tmp_path / "sim_node.log", deadline_s=90) as sim:
             probe = run_peer(["wait-node", "ballscrew_sim", "--timeout", "30"], env,
                              timeout=40)

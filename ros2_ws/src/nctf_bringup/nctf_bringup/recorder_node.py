@@ -6,13 +6,13 @@ from the node's start (raw CDR, reliable, KEEP_ALL: a lagging recorder makes DDS
 messages back rather than drop them), so a start takes effect at once, with no
 discovery delay; messages are only written while a bag is open. A stop waits until the
 bag is drained (see nctf_bringup.bag.recording) before it closes the bag. A start naming
-the open bag, or a stop naming the bag just closed, is answered as the first was, so a
-client whose reply was lost can ask again (nctf_controller.services).
+the open bag, or a stop naming the bag just closed, is answered as the first was: both
+are idempotent when they name their bag, so a client may send the same request again.
 
 Parameters: bag_dir (folder for bags started with bag_path ""), bag_path (start
 recording at once when set), compression (zstd, lz4, none), chunk_size, stop_timeout_s,
-stop_quiet_s. The node spins a SingleThreadedExecutor: rclpy's experimental
-EventsExecutor (Jazzy 7.1) lost service responses and ignored SIGINT when tried here.
+stop_quiet_s. On its own the node spins a SingleThreadedExecutor; in the composed stage
+it shares the stage's EventsExecutor.
 """
 
 from __future__ import annotations
@@ -130,9 +130,9 @@ class RecorderNode(Node):
     def start(self, bag_path: str, topics: list[str]) -> tuple[bool, str, str]:
         """Open a bag; returns (success, message, bag_path).
 
-        A start naming the bag that is open is answered as the first one was (success),
-        so a client whose reply was lost can ask again (nctf_controller.services); a
-        start without a name, or naming another bag, while recording is refused."""
+        A start naming the bag that is open is answered as the first one was (success):
+        the same request sent again is the same start. A start without a name, or naming
+        another bag, while recording is refused."""
         if self.recording is not None:
             open_path = str(self.recording.path)
             if bag_path and _same_bag(bag_path, open_path):

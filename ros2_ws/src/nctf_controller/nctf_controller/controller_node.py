@@ -48,10 +48,7 @@ from .stage import ControlSetup
 
 NODE_NAME = "nctf_controller"
 NO_STAGE_WARN_S = 10.0
-"""Wall time after start-up at which a controller that has heard no stage sample says so;
-then the period of its checks until one comes."""
-NO_STAGE_RESUBSCRIBE = 3
-"""Times stage/state is subscribed again while a publisher is matched and nothing comes."""
+"""Wall time after start-up at which a controller that has heard no stage sample says so."""
 MAX_TRACES = 8  # finished run traces kept for get_run
 
 _GAIN = FloatingPointRange(from_value=0.0, to_value=1e9, step=0.0)
@@ -134,7 +131,6 @@ class ControllerNode(Node):
         self.last_cmd = 0.0
         self.last_resets = -1  # StageState.reset_count of sample last_k
         self._stage_seen = False  # for the one "first stage sample" log line
-        self._warned_no_stage = False
         self.last_sample_wall = time.monotonic()
         self._armed_wall = self.last_sample_wall
         self._state_every = int(self.cfg["state_every"])
@@ -149,8 +145,9 @@ class ControllerNode(Node):
                                                stream)
         self.pub_state = intra_process.publisher(self, ControllerState, "controller/state",
                                                  stream)
-        self._state_sub = self._subscribe_stage()
-        self._resubscribed = 0
+        self._state_sub = intra_process.subscription(
+            self, StageState, "stage/state", self._on_state,
+            control_loop_qos(self.cfg["time_mode"]))
         self.create_subscription(PositionReference, "reference", self._on_reference, 10)
         self.create_service(SetControllerMode, "controller/set_mode", self._on_set_mode)
         self.create_service(LoadNct, "controller/load_nct", self._on_load_nct)
@@ -159,39 +156,19 @@ class ControllerNode(Node):
         self._no_stage_timer = self.create_timer(NO_STAGE_WARN_S, self.check_stage_heard)
         self.get_logger().info("nctf_controller up: mode idle, no NCT loaded")
 
-    def _subscribe_stage(self):
-        return intra_process.subscription(
-            self, StageState, "stage/state", self._on_state,
-            control_loop_qos(self.cfg["time_mode"]))
-
     def check_stage_heard(self) -> list[str]:
-        """Every NO_STAGE_WARN_S until the first stage sample: what it logged (returned
-        for the tests). The first time, a warning; each time a stage/state publisher is
-        matched and still nothing came, the subscription is made again (at most
-        NO_STAGE_RESUBSCRIBE times): a controller restarted after a SIGKILL was seen to
-        hear nothing for 60-120 s while a second replacement heard at once (docs/faults.md,
-        "Controller dies")."""
-        if self._stage_seen or self._resubscribed >= NO_STAGE_RESUBSCRIBE:
-            self._no_stage_timer.cancel()
+        """NO_STAGE_WARN_S after start-up: a warning if no stage sample came, once; what it
+        logged (returned for the tests)."""
+        if self._no_stage_timer.is_canceled():
             return []
-        said = []
-        if not self._warned_no_stage:
-            self._warned_no_stage = True
-            said.append(f"no stage/state sample {NO_STAGE_WARN_S:.0f} s after start-up: "
-                        "the simulator is not running on this ROS_DOMAIN_ID, is held "
-                        "(lockstep, between runs), or its samples do not reach this node")
-        matched = self._state_sub.get_publisher_count()
-        if matched and not intra_process.enabled():
-            # (composed, the stage's samples come in-process and a new subscription
-            # would add a second in-process delivery; matched here is an outside one)
-            self.destroy_subscription(self._state_sub)
-            self._state_sub = self._subscribe_stage()
-            self._resubscribed += 1
-            said.append(f"stage/state: {matched} publisher(s) matched and no sample yet; "
-                        f"subscribed again ({self._resubscribed} of {NO_STAGE_RESUBSCRIBE})")
-        for msg in said:
-            self.get_logger().warn(msg)
-        return said
+        self._no_stage_timer.cancel()
+        if self._stage_seen:
+            return []
+        msg = (f"no stage/state sample {NO_STAGE_WARN_S:.0f} s after start-up: the "
+               "simulator is not running on this ROS_DOMAIN_ID, is held (lockstep, between "
+               "runs), or its samples do not reach this node")
+        self.get_logger().warn(msg)
+        return [msg]
 
     # -- per sample -----------------------------------------------------------------
     def _on_state(self, data: bytes) -> None:
@@ -342,8 +319,8 @@ class ControllerNode(Node):
                                  self.traces[req.run_id].spec if req.run_id in self.traces
                                  else None) if s is not None and s.run_id == req.run_id]
             if known and known[0].request == spec.request:
-                # a caller retrying after a lost response (in realtime the run may have
-                # started, or ended, meanwhile): the same run
+                # the same request again (run_id makes start_run idempotent; in realtime
+                # the run may have started, or ended, meanwhile): the same run
                 res.success, res.message = True, f"run {req.run_id} already armed"
                 return res
             if known:

@@ -26,7 +26,6 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from .runs import change_points
-from .services import is_idempotent
 from .stage import ControlSetup, RunRecord
 
 MARKER_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
@@ -122,18 +121,11 @@ class RosStage:
         if not client.wait_for_service(timeout_sec=timeout_s):
             raise StageError(f"service {name} is not available within "
                              f"{timeout_s} s: {who} not up (stopped or restarting?)")
-        attempts = 3 if is_idempotent(name, request) else 1
-        for attempt in range(attempts):
-            done = threading.Event()
-            future = client.call_async(request)
-            future.add_done_callback(lambda _f, d=done: d.set())
-            if done.wait(timeout_s):
-                break
+        done = threading.Event()
+        future = client.call_async(request)
+        future.add_done_callback(lambda _f: done.set())
+        if not done.wait(timeout_s):
             client.remove_pending_request(future)
-            if attempt + 1 < attempts:
-                self.node.get_logger().warn(f"{name}: no answer in {timeout_s} s, "
-                                            "asking again")
-                continue
             raise StageError(f"service {name} did not answer within {timeout_s} s:"
                              f" {who} not answering (stopped or restarted?)")
         res = future.result()

@@ -146,8 +146,6 @@ class TunerNode(Node):
         def handler(req, res):
             if not self._busy.acquire(blocking=False):
                 res.success, res.message = False, f"busy: {self._running} is running"
-                # its own final progress line too: what a caller whose reply is lost reads
-                self._progress(name, f"{name} refused or failed: {res.message}", 1.0)
                 return res
             with self._cancel_lock:
                 self.stage.cancel.clear()
