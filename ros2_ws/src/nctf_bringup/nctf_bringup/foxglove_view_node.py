@@ -47,8 +47,9 @@ from foxglove.websocket import (
     ServiceSchema,
 )
 from nctf_common import intra_process
+from nctf_common.node_main import run_node
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
@@ -553,24 +554,17 @@ def main(argv: list[str] | None = None) -> int:
     import os
 
     transport = udp_only_transport(os.environ)  # before rclpy.init makes the participant
-    rclpy.init(args=argv if argv is not None else sys.argv)
-    node = None
-    try:
+
+    def make() -> FoxgloveViewNode:
         node = FoxgloveViewNode()
         node.get_logger().info(f"DDS: {transport}")
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
+        return node
+
+    try:
+        return run_node(make, SingleThreadedExecutor, argv)
     except ServeError as exc:
         print(f"foxglove_view: {exc}", file=sys.stderr)
         return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
 
 
 if __name__ == "__main__":

@@ -23,10 +23,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from nctf_common import intra_process
+from nctf_common.node_main import run_node
 from nctf_msgs.srv import StartRecording, StopRecording
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -316,20 +316,7 @@ def _descriptor(text: str) -> Any:
 
 
 def main(argv: list[str] | None = None) -> int:
-    rclpy.init(args=argv if argv is not None else sys.argv)
-    node = None
-    try:
-        node = RecorderNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(RecorderNode, SingleThreadedExecutor, argv)
 
 
 if __name__ == "__main__":
