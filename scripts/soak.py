@@ -6,8 +6,9 @@
     python scripts/soak.py --stage-seconds 20 --json  # the short version the tests run
 
 Starts the graph (the composed stage and the tuner; --separate: simulator, controller,
-tuner and recorder as processes of their own) on a private domain, puts the controller in NCTF mode, records every topic and steps the reference between
-two positions every --step-s of stage time. Prints, per process, the resident memory
+tuner and recorder as processes of their own) on a private domain, puts the controller
+in NCTF mode, records every topic and steps the reference between two positions every
+--step-s of stage time. Prints, per process, the resident memory
 (VmRSS) after the first 10 % of the run (warm-up: imports, DDS pools, first bag chunks)
 and at the end; the messages the simulator and controller published (one per sample and
 topic, from the sample indices) against those in the bag, with any gap; and the bag's

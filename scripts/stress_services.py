@@ -11,15 +11,23 @@ takes calls from three kinds of client at once:
   a client made once, half through a client made for that call;
 - fresh processes, each started for a few calls (a new participant, discovered afresh);
 - victims: processes that start a tuner experiment and are SIGKILLed while it runs, so
-  the tuner answers a client that is gone; each is followed by a tuner/cancel.
+  the tuner answers a client that is gone; each is followed by a tuner/cancel;
+- a crowd: processes that all call one quick service (the tuner's get_parameters) as
+  fast as it answers. Every response of a service goes to every client's response
+  reader, so this is where a shallow client history drops its own answer.
 The calls are the graph's own services (stage/*, controller/*, recorder/*, tuner/*) and
 the standard parameter services of its nodes. Most are answered at once (refusals
 included: an answer is an answer); tuner experiments run for seconds and the tuner
 answers "busy" to the ones asked meanwhile. A call not answered within --call-timeout-s
 is lost.
 
+The clients use the project's service QoS (nctf_common.qos.service_qos: 1000 deep, as
+the project's own clients do); --default-qos gives them rclpy's default (10 deep), with
+which a client's response can be dropped when many clients call one service at once.
+
 Last line: `stress_services: N calls, N answered, 0 lost, max latency X.XX s` (the
-victims' calls are not among the N). Exit status 0 when none was lost.
+victims' calls are not among the N; --calls counts the long-lived clients' calls besides
+the crowd's). Exit status 0 when none was lost.
 """
 
 from __future__ import annotations
@@ -86,7 +94,10 @@ def calls_table(bag: str) -> dict[str, tuple]:
 def worker(args: argparse.Namespace) -> int:
     """One client process: `--calls` calls, one JSON line each on stdout."""
     import rclpy
+    from nctf_common.qos import service_qos
+    from rclpy.qos import qos_profile_services_default
 
+    qos = qos_profile_services_default if args.default_qos else service_qos()
     rclpy.init()
     node = rclpy.create_node(f"stress_{args.role}_{args.seed}")
     table = calls_table(args.bag)
@@ -100,7 +111,7 @@ def worker(args: argparse.Namespace) -> int:
             fresh = args.role != "long" or rng.random() < 0.5
             client = None if fresh else kept.get(name)
             if client is None:
-                client = node.create_client(srv_type, name)
+                client = node.create_client(srv_type, name, qos_profile=qos)
                 if not fresh:
                     kept[name] = client
             t0 = time.monotonic()
@@ -144,10 +155,10 @@ class Tally:
 
 
 def spawn(graph: Graph, role: str, calls: int, seed: int, bag: str, timeout_s: float,
-          only: list[str] | None = None) -> subprocess.Popen:
+          only: list[str] | None = None, default_qos: bool = False) -> subprocess.Popen:
     cmd = [graph.env_python(), str(Path(__file__).resolve()), "_worker", "--role", role,
            "--calls", str(calls), "--seed", str(seed), "--bag", bag,
-           "--call-timeout-s", str(timeout_s)]
+           "--call-timeout-s", str(timeout_s)] + (["--default-qos"] if default_qos else [])
     if only:
         cmd += ["--only", *only]
     return subprocess.Popen(cmd, env=graph.env, stdout=subprocess.PIPE,
@@ -166,7 +177,7 @@ def supervise(args: argparse.Namespace) -> int:
     fresh_calls = 4
 
     def run(role: str, calls: int, seed: int, only=None, sent=None) -> subprocess.Popen:
-        p = spawn(graph, role, calls, seed, bag, args.call_timeout_s, only)
+        p = spawn(graph, role, calls, seed, bag, args.call_timeout_s, only, args.default_qos)
         procs.append(p)
         threading.Thread(target=tally.read, args=(p, sent), daemon=True).start()
         return p
@@ -198,6 +209,8 @@ def supervise(args: argparse.Namespace) -> int:
         first.wait()
         per_long = max(1, (args.calls - 1) // args.long_lived)
         longs = [run("long", per_long, seed) for seed in range(1, args.long_lived + 1)]
+        longs += [run("long", args.crowd_calls, 100 + seed, only=["nctf_tuner/get_parameters"])
+                  for seed in range(args.crowd)]
         helpers = [threading.Thread(target=fresh_loop, daemon=True),
                    threading.Thread(target=victim_loop, daemon=True)]
         for t in helpers:
@@ -220,7 +233,8 @@ def supervise(args: argparse.Namespace) -> int:
     lost = [c for c in calls if not c["answered"]]
     by_role = {r: sum(c["role"] == r for c in calls) for r in ("long", "fresh")}
     print(f"{len(calls)} calls in {elapsed:.0f} s: {by_role['long']} from long-lived "
-          f"clients, {by_role['fresh']} from fresh processes; {tally.victims} clients "
+          f"clients ({args.crowd} x {args.crowd_calls} of them the crowd's), "
+          f"{by_role['fresh']} from fresh processes; {tally.victims} clients "
           "killed mid-call (tuner/run_open_loop), each followed by tuner/cancel")
     for c in lost:
         print(f"  lost: {c['name']} ({c['role']}, {'fresh' if c['fresh'] else 'kept'} "
@@ -242,13 +256,19 @@ def main(argv: list[str] | None = None) -> int:
     w.add_argument("--bag", required=True)
     w.add_argument("--call-timeout-s", type=float, required=True)
     w.add_argument("--only", nargs="*")
+    w.add_argument("--default-qos", action="store_true")
     ap.add_argument("--calls", type=int, default=2000,
                     help="calls from the long-lived clients (fresh ones add theirs)")
     ap.add_argument("--long-lived", type=int, default=3, help="long-lived client processes")
+    ap.add_argument("--crowd", type=int, default=4,
+                    help="processes calling one quick service at once (0: none)")
+    ap.add_argument("--crowd-calls", type=int, default=300, help="calls of each of them")
     ap.add_argument("--victim-every-s", type=float, default=5.0,
                     help="a client killed mid-call this often")
     ap.add_argument("--call-timeout-s", type=float, default=30.0,
                     help="a call not answered this soon is lost")
+    ap.add_argument("--default-qos", action="store_true",
+                    help="clients with rclpy's default service QoS (10 deep)")
     ap.add_argument("--domain", type=int, default=225, help="ROS_DOMAIN_ID of the graph")
     ap.add_argument("--discovery", choices=DISCOVERY_MODES, default=None,
                     help="scripts/env.sh's NCTF_DISCOVERY (default: this shell's)")

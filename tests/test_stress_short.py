@@ -34,12 +34,12 @@ def run_script(name: str, *args: str, timeout_s: float) -> str:
 
 def test_every_service_call_is_answered_while_the_stage_records_and_clients_die():
     out = run_script("stress_services.py", "--calls", "150", "--victim-every-s", "1",
-                     timeout_s=300)
+                     "--crowd", "4", "--crowd-calls", "100", timeout_s=300)
     m = re.search(r"^stress_services: (\d+) calls, (\d+) answered, (\d+) lost, "
                   r"max latency (\d+\.\d\d) s$", out, re.M)
     assert m, out[-2000:]
     calls, answered, lost = (int(g) for g in m.groups()[:3])
-    assert calls >= 150 and answered == calls and lost == 0, m.group(0)
+    assert calls >= 550 and answered == calls and lost == 0, m.group(0)
     killed = int(re.search(r"(\d+) clients killed mid-call", out).group(1))
     assert killed >= 1, out[-2000:]
 

@@ -39,6 +39,7 @@ from nctf_common.qos import (
     STREAM_DEPTH,
     TIME_MODES,
     control_loop_qos,
+    service_qos,
     stream_depth_default,
     stream_qos,
 )
@@ -136,10 +137,14 @@ class SimNode(Node):
         self.pub_timing = intra_process.publisher(self, TimingStats, "stage/timing", 10)
         intra_process.subscription(self, CurrentCommand, "stage/current_command",
                                    self._on_command, control_loop_qos(mode))
-        self.create_service(ResetStage, "stage/reset", self._on_reset)
-        self.create_service(Trigger, "stage/release", self._on_release)
-        self.create_service(RunUntil, "stage/run_until", self._on_run_until)
-        self.create_service(SetFrictionCondition, "stage/set_friction", self._on_friction)
+        self.create_service(ResetStage, "stage/reset", self._on_reset,
+                            qos_profile=service_qos())
+        self.create_service(Trigger, "stage/release", self._on_release,
+                            qos_profile=service_qos())
+        self.create_service(RunUntil, "stage/run_until", self._on_run_until,
+                            qos_profile=service_qos())
+        self.create_service(SetFrictionCondition, "stage/set_friction", self._on_friction,
+                            qos_profile=service_qos())
 
         self._lock = threading.Lock()
         self.k = 0  # global sample index: never goes backwards

@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 
 import rclpy
+from nctf_common.qos import service_qos
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
@@ -33,7 +34,7 @@ class GraphClient:
         """The service's response. TimeoutError when the service is not discovered within
         SERVICE_WAIT_S or the answer does not come within timeout_s; KeyboardInterrupt
         when SIGINT shut the context down meanwhile."""
-        client = self.node.create_client(srv_type, name)
+        client = self.node.create_client(srv_type, name, qos_profile=service_qos())
         try:
             if not client.wait_for_service(timeout_sec=min(SERVICE_WAIT_S, timeout_s)):
                 raise TimeoutError(f"service {name} not available")

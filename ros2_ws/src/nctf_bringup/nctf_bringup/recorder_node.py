@@ -25,6 +25,7 @@ from typing import Any
 
 from nctf_common import intra_process
 from nctf_common.node_main import run_node
+from nctf_common.qos import service_qos
 from nctf_msgs.srv import StartRecording, StopRecording
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -77,8 +78,10 @@ class RecorderNode(Node):
         self._last_stop: StopRecording.Response | None = None  # answered again on a repeat
         for topic in self._specs:
             self._subscribe(topic)
-        self.create_service(StartRecording, "recorder/start", self._on_start)
-        self.create_service(StopRecording, "recorder/stop", self._on_stop)
+        self.create_service(StartRecording, "recorder/start", self._on_start,
+                            qos_profile=service_qos())
+        self.create_service(StopRecording, "recorder/stop", self._on_stop,
+                            qos_profile=service_qos())
         path = self.get_parameter("bag_path").value
         if path:
             ok, text, _ = self.start(path, [])

@@ -1,4 +1,4 @@
-"""QoS of the control loop and of the recorded per-sample streams, for both ends."""
+"""QoS of the control loop, the recorded per-sample streams and the services, both ends."""
 
 from __future__ import annotations
 
@@ -41,6 +41,22 @@ def stream_qos(depth: int = STREAM_DEPTH) -> QoSProfile:
         raise ValueError(f"stream_depth {depth!r}: expected an integer number of samples "
                          f"from 1 to {STREAM_DEPTH_MAX}")
     return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+
+
+SERVICE_DEPTH = 1000
+"""History of the project's service servers and clients (requests and responses), as
+rclpy's parameter services have. rmw_fastrtps sends every response of a service to every
+client's response reader, each client keeping its own; with the default depth of 10 a
+client's own response is dropped when more than ten responses arrive before it takes
+it. Measured with four plain rclpy clients calling one service (half of them through a
+client made for the call): 5 of 3,200 responses lost in each of two runs at depth 10,
+none in two runs with the clients at 1000 (none either with only the clients deep; the
+server deep and the clients at 10 lost 3). docs/faults.md, "Service calls"."""
+
+
+def service_qos() -> QoSProfile:
+    """The services' QoS: reliable, volatile, SERVICE_DEPTH deep (see there)."""
+    return QoSProfile(depth=SERVICE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
 
 
 TIME_MODES = ("lockstep", "realtime")

@@ -30,6 +30,7 @@ from nctf_common.qos import (
     STREAM_DEPTH,
     TIME_MODES,
     control_loop_qos,
+    service_qos,
     stream_depth_default,
     stream_qos,
 )
@@ -149,10 +150,14 @@ class ControllerNode(Node):
             self, StageState, "stage/state", self._on_state,
             control_loop_qos(self.cfg["time_mode"]))
         self.create_subscription(PositionReference, "reference", self._on_reference, 10)
-        self.create_service(SetControllerMode, "controller/set_mode", self._on_set_mode)
-        self.create_service(LoadNct, "controller/load_nct", self._on_load_nct)
-        self.create_service(StartRun, "controller/start_run", self._on_start_run)
-        self.create_service(GetRun, "controller/get_run", self._on_get_run)
+        self.create_service(SetControllerMode, "controller/set_mode", self._on_set_mode,
+                            qos_profile=service_qos())
+        self.create_service(LoadNct, "controller/load_nct", self._on_load_nct,
+                            qos_profile=service_qos())
+        self.create_service(StartRun, "controller/start_run", self._on_start_run,
+                            qos_profile=service_qos())
+        self.create_service(GetRun, "controller/get_run", self._on_get_run,
+                            qos_profile=service_qos())
         self._no_stage_timer = self.create_timer(NO_STAGE_WARN_S, self.check_stage_heard)
         self.get_logger().info("nctf_controller up: mode idle, no NCT loaded")
 

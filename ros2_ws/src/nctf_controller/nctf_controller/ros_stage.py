@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 import yaml
+from nctf_common.qos import service_qos
 from nctf_common.timing import SAMPLE_PERIOD_S
 from nctf_msgs.msg import ExperimentMarker
 from nctf_msgs.srv import GetRun, ResetStage, RunUntil, SetFrictionCondition, StartRun
@@ -86,13 +87,16 @@ class RosStage:
         self.stall_s = stall_s  # a run with no stage sample for this long has failed
         self.min_rtf = min_real_time_factor
         cg = callback_group
-        self._reset = node.create_client(ResetStage, "stage/reset", callback_group=cg)
-        self._release = node.create_client(Trigger, "stage/release", callback_group=cg)
-        self._run_until = node.create_client(RunUntil, "stage/run_until", callback_group=cg)
-        self._friction = node.create_client(SetFrictionCondition, "stage/set_friction",
-                                            callback_group=cg)
-        self._start = node.create_client(StartRun, "controller/start_run", callback_group=cg)
-        self._get = node.create_client(GetRun, "controller/get_run", callback_group=cg)
+        def client(srv_type, name: str):
+            return node.create_client(srv_type, name, callback_group=cg,
+                                      qos_profile=service_qos())
+
+        self._reset = client(ResetStage, "stage/reset")
+        self._release = client(Trigger, "stage/release")
+        self._run_until = client(RunUntil, "stage/run_until")
+        self._friction = client(SetFrictionCondition, "stage/set_friction")
+        self._start = client(StartRun, "controller/start_run")
+        self._get = client(GetRun, "controller/get_run")
         self.pub_marker = node.create_publisher(ExperimentMarker, "experiment_markers",
                                                 MARKER_QOS)
         self._pos = float("nan")

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 from nctf_common.node_main import run_node
+from nctf_common.qos import service_qos
 from nctf_common.timing import SAMPLE_PERIOD_S
 from nctf_msgs.msg import Progress
 from nctf_msgs.srv import (
@@ -105,14 +106,10 @@ class TunerNode(Node):
         self._client_group = ReentrantCallbackGroup()
         self.stage = RosStage(self, self._client_group)
         self.pub_progress = self.create_publisher(Progress, "tuner/progress", 10)
-        self._set_mode = self.create_client(SetControllerMode, "controller/set_mode",
-                                            callback_group=self._client_group)
-        self._load_nct = self.create_client(LoadNct, "controller/load_nct",
-                                            callback_group=self._client_group)
-        self._rec_start = self.create_client(StartRecording, "recorder/start",
-                                             callback_group=self._client_group)
-        self._rec_stop = self.create_client(StopRecording, "recorder/stop",
-                                            callback_group=self._client_group)
+        self._set_mode = self._client(SetControllerMode, "controller/set_mode")
+        self._load_nct = self._client(LoadNct, "controller/load_nct")
+        self._rec_start = self._client(StartRecording, "recorder/start")
+        self._rec_stop = self._client(StopRecording, "recorder/stop")
         self._busy = threading.Lock()
         self._running = ""
         self._cancel_lock = threading.Lock()  # _running and the stage's cancel event
@@ -123,11 +120,17 @@ class TunerNode(Node):
         services = self._service_table()
         group = ReentrantCallbackGroup()  # refusals of a second request are answered at once
         for name, (srv, fn) in services.items():
-            self.create_service(srv, f"tuner/{name}", self._wrap(name, fn), callback_group=group)
+            self.create_service(srv, f"tuner/{name}", self._wrap(name, fn),
+                                callback_group=group, qos_profile=service_qos())
         # its own group: one cancel at a time, and waiting ones hold no executor thread
         self.create_service(Trigger, "tuner/cancel", self._on_cancel,
-                            callback_group=MutuallyExclusiveCallbackGroup())
+                            callback_group=MutuallyExclusiveCallbackGroup(),
+                            qos_profile=service_qos())
         self.get_logger().info(f"nctf_tuner up: services {', '.join(services)}, cancel")
+
+    def _client(self, srv_type, name: str):
+        return self.create_client(srv_type, name, qos_profile=service_qos(),
+                                  callback_group=self._client_group)
 
     def _service_table(self) -> dict[str, tuple[type, Callable]]:
         return {
