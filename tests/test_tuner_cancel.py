@@ -1,6 +1,6 @@
 """tuner/cancel: a long experiment can be stopped, and the CLI stops what it started.
 
-One lockstep graph (the composed stage and the tuner) on its own domain, with an NCT and
+One lockstep graph (simulator, controller, tuner) on its own domain, with an NCT and
 compensators made first. Checked, each through the real graph:
 - cancel from a plain rclpy client (what `ros2 service call /tuner/cancel
   std_srvs/srv/Trigger` does) during a long run_step and during run_full_tuning: the
@@ -35,7 +35,10 @@ CLI = [sys.executable, str(REPO / "scripts" / "nctf_cli.py")]
 
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory):
-    with Graph("auto", nodes=("stage", "tuner"), time_mode="lockstep",
+    # separate processes: the checks read the stage at rest from this process's watch of
+    # every stage/state sample, which the composed stage's 100-deep DDS history does not
+    # promise to a reader outside it
+    with Graph("auto", nodes=("sim", "controller", "tuner"), time_mode="lockstep",
                run_dir=tmp_path_factory.mktemp("g")) as g:
         client = GraphClient(g.domain)
         try:
