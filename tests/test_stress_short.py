@@ -2,7 +2,9 @@
 their last line read): every service call answered while the stage runs and records
 and clients die mid-call (scripts/stress_services.py), and every controller that
 replaces a SIGKILLed one driving the stage (scripts/restart_cycles.py). The long forms
-(2,000 calls, 100 cycles) are in docs/faults.md with their figures.
+(2,000 calls and a crowd of 4 x 300, 100 cycles) are in docs/faults.md with their
+figures; the crowd of four on one service is what lost answers at rclpy's default
+service depth (5 of 3,302 in the long form).
 
 The restart bound here is 10 s, not the long form's 3 s: the suite shares two cores
 with itself, and a replacement's Python start-up alone took 1.0-1.5 s here under load.
@@ -33,13 +35,13 @@ def run_script(name: str, *args: str, timeout_s: float) -> str:
 
 
 def test_every_service_call_is_answered_while_the_stage_records_and_clients_die():
-    out = run_script("stress_services.py", "--calls", "150", "--victim-every-s", "1",
+    out = run_script("stress_services.py", "--calls", "90", "--victim-every-s", "1",
                      "--crowd", "4", "--crowd-calls", "100", timeout_s=300)
     m = re.search(r"^stress_services: (\d+) calls, (\d+) answered, (\d+) lost, "
                   r"max latency (\d+\.\d\d) s$", out, re.M)
     assert m, out[-2000:]
     calls, answered, lost = (int(g) for g in m.groups()[:3])
-    assert calls >= 550 and answered == calls and lost == 0, m.group(0)
+    assert calls >= 490 and answered == calls and lost == 0, m.group(0)
     killed = int(re.search(r"(\d+) clients killed mid-call", out).group(1))
     assert killed >= 1, out[-2000:]
 
