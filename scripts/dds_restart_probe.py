@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """How long a subscriber that replaces a SIGKILLed one takes to hear a 5 kHz publisher,
 and what subscribers that stay up beside it hear meanwhile: the situation of the
-restarted controller and of the tests' clients, reduced to small processes, for the
-lost-path mode of docs/faults.md.
+restarted controller and of the tests' clients, reduced to small processes (docs/faults.md,
+"The DDS set-up these rest on").
 
     source scripts/env.sh
     python scripts/dds_restart_probe.py --runs 30 --observers 2      # the streams' default depth

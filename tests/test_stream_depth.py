@@ -2,7 +2,7 @@
 the simulator (stage/state, stage/truth) and the controller (stage/current_command,
 controller/state): how far a reliable reader (a recorder) may lag without losing
 samples, against how long a lagging reader is deaf while it is repaired (docs/faults.md,
-"The deafness follows the writers' history depth"). Nodes built in-process."""
+"The DDS set-up these rest on"). Nodes built in-process."""
 
 from __future__ import annotations
 

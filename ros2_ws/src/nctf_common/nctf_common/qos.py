@@ -10,8 +10,7 @@ STREAM_DEPTH = 5000
 nothing. Deeper costs the other readers: a reliable reader that has fallen behind is
 repaired from up to `depth` samples and hears nothing new meanwhile, 20-30 s at the
 25000 used before and 1-4 s at 5000 on a loaded 2-core machine; 1000 lost 9 of 150,310
-recorded commands in a 30 s soak (docs/faults.md, "The deafness follows the writers'
-history depth")."""
+recorded commands in a 30 s soak (docs/faults.md, "The DDS set-up these rest on")."""
 COMPOSED_STREAM_DEPTH = 100
 """Default history of the per-sample publishers in the composed stage (20 ms at 5 kHz):
 there the loop and the recorder take every sample in-process, and DDS serves only
