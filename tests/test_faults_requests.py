@@ -1,7 +1,6 @@
 """Issue 8: unsafe and random requests are refused with a reason; no node falls over.
 
-One graph (the composed stage: simulator, controller, recorder; and the tuner) in lockstep
-on its own domain:
+One graph (simulator, controller, tuner, recorder) in lockstep on its own domain:
 - unsafe tuner requests not covered by test_graph_tuning.py (a relative step past the
   travel range, an ultimate-gain search with no upper bound given, a negative current
   beyond the amplifier, a controller run at 7 A, a second experiment while one runs):
@@ -59,8 +58,11 @@ SEED = 8
 
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory):
-    with Graph("auto", nodes=("stage", "tuner"), time_mode="lockstep",
-               run_dir=tmp_path_factory.mktemp("g")) as g:
+    # separate processes: the run_until test reads every stage/state sample from this
+    # process, which the composed stage's 100-deep DDS history does not keep for a reader
+    # outside it
+    with Graph("auto", nodes=("sim", "controller", "tuner", "recorder"),
+               time_mode="lockstep", run_dir=tmp_path_factory.mktemp("g")) as g:
         client = GraphClient(g.domain)
         try:
             # an NCT and compensators (no full tuning: minutes), so that step requests get
