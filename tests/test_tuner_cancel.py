@@ -31,6 +31,9 @@ from std_srvs.srv import Trigger
 
 pytestmark = pytest.mark.slow
 CLI = [sys.executable, str(REPO / "scripts" / "nctf_cli.py")]
+QUIET_S = 4.0
+"""Seconds without a stage sample after which the held stage's last one has arrived:
+longer than Fast DDS's 3 s heartbeat period, which paces the repair of a lost datagram."""
 
 
 @pytest.fixture(scope="module")
@@ -131,9 +134,12 @@ class ControllerWatch:
 def assert_at_rest_at_0_a_and_held(watch: StateWatch, message: str) -> None:
     """The stage's last samples: 0 A, the table still (within 1 um over 50 ms) where the
     tuner says, no fault; and then none (lockstep: held). The watch may lag the 5 kHz
-    stream by seconds on a loaded machine: it is read until 2 s pass without a sample."""
+    stream by seconds on a loaded machine, and over UDP a datagram dropped on the way to
+    it is sent again only after the writer's next heartbeat (Fast DDS: every 3 s): so
+    it is read until QUIET_S pass without a sample (2 s once read a sample from before
+    the rest run as the last)."""
     end, quiet_since, n = time.monotonic() + 60, time.monotonic(), -1
-    while time.monotonic() - quiet_since < 2.0:
+    while time.monotonic() - quiet_since < QUIET_S:
         assert time.monotonic() < end, "the stage did not hold after the cancel"
         if len(watch.states) != n:
             n, quiet_since = len(watch.states), time.monotonic()
