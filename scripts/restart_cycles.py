@@ -26,11 +26,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import rclpy
 from graph import DISCOVERY_MODES, Graph
+from nctf_bringup.client import GraphClient
 from nctf_msgs.msg import TimingStats
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 
 STATS_EVERY = 100
 """The simulator's stage/timing period here, samples (20 ms): the resolution of the times."""
@@ -41,14 +39,10 @@ class StageCommands:
     of this script's own."""
 
     def __init__(self, domain: int) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain)
-        self.node = rclpy.create_node("restart_cycles_observer", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        self.client = GraphClient(domain, "restart_cycles_observer")
         self.received: int | None = None
         self.heard_wall = 0.0
-        self.node.create_subscription(TimingStats, "stage/timing", self._on_timing, 10)
+        self.client.subscribe(TimingStats, "stage/timing", self._on_timing, 10)
 
     def _on_timing(self, m: TimingStats) -> None:
         self.received = int(m.samples) - int(m.missing_commands) + int(m.late_commands)
@@ -56,11 +50,7 @@ class StageCommands:
 
     def wait(self, cond, timeout_s: float, what: str) -> float:
         """Spin until cond() holds; the wall time it did. TimeoutError naming `what`."""
-        deadline = time.monotonic() + timeout_s
-        while not cond():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"{what} not within {timeout_s:g} s")
-            self.executor.spin_once(timeout_sec=0.01)
+        self.client.spin_until(cond, timeout_s, what)
         return time.monotonic()
 
     def settled(self, quiet_reports: int = 3, timeout_s: float = 10.0) -> int:
@@ -72,7 +62,7 @@ class StageCommands:
             if time.monotonic() > deadline:
                 raise TimeoutError(f"the stage still counted commands {timeout_s:g} s after "
                                    "the controller was killed")
-            self.executor.spin_once(timeout_sec=0.05)
+            self.client.executor.spin_once(timeout_sec=0.05)
             if self.heard_wall != seen:
                 seen = self.heard_wall
                 same = same + 1 if self.received == last else 0
@@ -80,9 +70,7 @@ class StageCommands:
         return last
 
     def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        self.client.close()
 
 
 def main(argv: list[str] | None = None) -> int:
