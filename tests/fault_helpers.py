@@ -122,9 +122,15 @@ def wait_service(client, srv_type, name: str, timeout_s: float = 60.0) -> None:
 class StateWatch:
     """Every stage/state (and stage/current_command sample index), seen by a client of
     its own (its own context and executor): a 5 kHz stream on the executor that waits for
-    service responses would starve them."""
+    service responses would starve them.
 
-    def __init__(self, domain: int) -> None:
+    `depth` None: KEEP_ALL, every sample, for a watch that is spun while the stream
+    flows. A watch left unread for seconds must be given a depth (KEEP_LAST): a full
+    KEEP_ALL reader refuses new samples and the simulator's writer resends them to it,
+    which slowed a lockstep open-loop run of 7,500 samples from 2.2 s to 8-14 s wall
+    (one unread watch of stage/state and stage/current_command)."""
+
+    def __init__(self, domain: int, depth: int | None = None) -> None:
         from nctf_bringup.client import GraphClient
         from nctf_msgs.msg import CurrentCommand, StageState
 
@@ -140,11 +146,13 @@ class StateWatch:
         def on_cmd(data: bytes) -> None:
             self.commands.append(read_current_command(data)[0])
 
+        qos = RAW_QOS if depth is None else QoSProfile(
+            depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self._subs = [
-            client.node.create_subscription(StageState, "stage/state", on_state, RAW_QOS,
+            client.node.create_subscription(StageState, "stage/state", on_state, qos,
                                             raw=True),
             client.node.create_subscription(CurrentCommand, "stage/current_command", on_cmd,
-                                            RAW_QOS, raw=True)]
+                                            qos, raw=True)]
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds

@@ -19,6 +19,7 @@ import signal
 import sys
 import threading
 import time
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -34,13 +35,15 @@ CLI = [sys.executable, str(REPO / "scripts" / "nctf_cli.py")]
 QUIET_S = 4.0
 """Seconds without a stage sample after which the held stage's last one has arrived:
 longer than Fast DDS's 3 s heartbeat period, which paces the repair of a lost datagram."""
+TAIL_SAMPLES = 1000
+"""The stage samples the watch keeps (KEEP_LAST): 0.2 s at 5 kHz, the last 250 checked."""
 
 
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory):
-    # separate processes: the checks read the stage at rest from this process's watch of
-    # every stage/state sample, which the composed stage's 100-deep DDS history does not
-    # promise to a reader outside it
+    # separate processes: the checks read the stage's last samples from a watch in this
+    # process, which the composed stage's 100-deep DDS history does not promise to a
+    # reader outside it
     with Graph("auto", nodes=("sim", "controller", "tuner"), time_mode="lockstep",
                run_dir=tmp_path_factory.mktemp("g")) as g:
         client = GraphClient(g.domain)
@@ -124,7 +127,9 @@ class ControllerWatch:
     def spin_until(self, cond, timeout_s: float, what: str) -> None:
         end = time.monotonic() + timeout_s
         while not cond():
-            assert time.monotonic() < end, f"{what} not seen within {timeout_s} s"
+            assert time.monotonic() < end, (
+                f"{what} not seen within {timeout_s} s; modes seen (count): "
+                f"{dict(Counter(self.modes))}, newest last: {self.modes[-3:]}")
             self.client.executor.spin_once(timeout_sec=0.01)
 
     def close(self) -> None:
@@ -133,11 +138,9 @@ class ControllerWatch:
 
 def assert_at_rest_at_0_a_and_held(watch: StateWatch, message: str) -> None:
     """The stage's last samples: 0 A, the table still (within 1 um over 50 ms) where the
-    tuner says, no fault; and then none (lockstep: held). The watch may lag the 5 kHz
-    stream by seconds on a loaded machine, and over UDP a datagram dropped on the way to
-    it is sent again only after the writer's next heartbeat (Fast DDS: every 3 s): so
-    it is read until QUIET_S pass without a sample (2 s once read a sample from before
-    the rest run as the last)."""
+    tuner says, no fault; and then none (lockstep: held). Over UDP a datagram dropped on
+    the way to the watch is sent again only after the writer's next heartbeat (Fast DDS:
+    every 3 s), so it is read until QUIET_S pass without a sample."""
     end, quiet_since, n = time.monotonic() + 60, time.monotonic(), -1
     while time.monotonic() - quiet_since < QUIET_S:
         assert time.monotonic() < end, "the stage did not hold after the cancel"
@@ -156,10 +159,16 @@ def cancel_while_running(g, bg: Background, wait_for: str) -> tuple[Trigger.Resp
     """Cancel `bg` once the controller reports mode `wait_for` (a run is going), from a
     plain client; return (cancel's answer, the experiment's answer), checking the stage
     and controller meanwhile."""
-    watch, ctrl = StateWatch(g.domain), ControllerWatch(g.domain)
+    # the stage watch is read only after the cancel: KEEP_LAST, newest TAIL_SAMPLES kept
+    watch, ctrl = StateWatch(g.domain, depth=TAIL_SAMPLES), ControllerWatch(g.domain)
     try:
         bg.started()
-        ctrl.spin_until(lambda: wait_for in ctrl.modes, 120, f"controller mode {wait_for}")
+        try:
+            ctrl.spin_until(lambda: wait_for in ctrl.modes, 120, f"controller mode {wait_for}")
+        except AssertionError as exc:
+            tail = "\n".join(g.newest_log("tuner").splitlines()[-12:])
+            raise AssertionError(f"{exc}\nexperiment: {bg.out}\ntuner's last lines:\n{tail}"
+                                 ) from None
         asked = time.monotonic()
         answer = plain_call(g.domain, Trigger, "tuner/cancel", Trigger.Request(), 60)
         res = bg.result(60)
