@@ -27,6 +27,7 @@ from nctf_bringup.sweeps import (
     read_sweep_file,
     run_sweep,
     section6_sweep,
+    sweep_client,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,9 +53,17 @@ def _canonical(path: Path) -> tuple[dict, list[dict]]:
 
 
 @pytest.fixture(scope="module")
-def two_worker_file(tmp_path_factory) -> Path:
+def two_workers():
+    """One embedded LocalCluster of 2 workers for the module's in-process sweeps (a
+    cluster's start-up is most of a small sweep's time)."""
+    with sweep_client(workers=2) as client:
+        yield client
+
+
+@pytest.fixture(scope="module")
+def two_worker_file(tmp_path_factory, two_workers) -> Path:
     path = tmp_path_factory.mktemp("sweeps") / "grid.sweep.yaml"
-    out = run_sweep(grid_sweep(GRID), path, workers=2)
+    out = run_sweep(grid_sweep(GRID), path, client=two_workers)
     assert out.workers == 2 and out.computed == 8 and not out.failed
     return path
 
@@ -100,14 +109,15 @@ def test_the_file_is_a_yaml_stream_and_a_cut_last_line_is_dropped(two_worker_fil
     assert len(records) == 7 and header == docs[0]
 
 
-def test_an_interrupted_sweep_resumes_from_what_is_stored(two_worker_file, tmp_path):
+def test_an_interrupted_sweep_resumes_from_what_is_stored(two_worker_file, two_workers,
+                                                          tmp_path):
     # What an interrupt leaves: the header, some finished tasks, maybe half a line.
     lines = two_worker_file.read_text().splitlines(keepends=True)
     first = next(i for i, line in enumerate(lines) if line.startswith("--- "))
     kept = lines[first + 1:first + 4]  # 3 task documents (task order: design, limit, limit)
     path = tmp_path / "grid.sweep.yaml"
     path.write_text("".join(lines[:first + 1] + kept) + lines[first + 4][:50])
-    out = run_sweep(grid_sweep(GRID), path, workers=2)
+    out = run_sweep(grid_sweep(GRID), path, client=two_workers)
     assert (out.reused, out.computed) == (3, 5)
     assert _canonical(path) == _canonical(two_worker_file)
 
@@ -189,11 +199,12 @@ def test_the_paper_sweeps_have_the_papers_grids():
     assert len(antiwindup_sweep().tasks) == 16 and len(antiwindup_sweep(grid=True).tasks) == 36
 
 
-def test_fig13_points_windup_overshoots_only_at_a_high_omega_n_t(tmp_path):
+def test_fig13_points_windup_overshoots_only_at_a_high_omega_n_t(two_workers, tmp_path):
     # README (Fig. 13 study): C at omega_n T 0.1 hardly overshoots without antiwindup
     # (0.09%), at 0.3 it overshoots by percent; with the antiwindup under the paper's 0.01%.
     spec = {"study": "antiwindup", "procedure": {"compensator_C_omega_n_T": [0.1, 0.3]}}
-    out = run_sweep(grid_sweep(spec, name="aw"), tmp_path / "aw.sweep.yaml", workers=2)
+    out = run_sweep(grid_sweep(spec, name="aw"), tmp_path / "aw.sweep.yaml",
+                    client=two_workers)
     assert not out.failed
     lo, hi = (out.values[f"antiwindup compensator_C_omega_n_T={w} seed=1"] for w in (0.1, 0.3))
     assert lo.overshoot_without < 0.005 and hi.overshoot_without > 0.03

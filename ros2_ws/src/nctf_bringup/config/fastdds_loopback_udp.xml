@@ -25,6 +25,17 @@
       <userTransports><transport_id>loopback_udp</transport_id></userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
       <builtin>
+        <!-- Announce the participant every 100 ms for its first 2 s (Fast DDS: 5 times),
+             then every 3 s as usual. Processes started together (a graph coming up)
+             otherwise missed one another's first announcements and waited for the 3 s
+             one: the simulator was discovered 3.9-4.0 s after its spawn, 1.2-1.5 s with
+             this (docs/faults.md, "Discovery at start-up"). -->
+        <discovery_config>
+          <initialAnnouncements>
+            <count>20</count>
+            <period><sec>0</sec><nanosec>100000000</nanosec></period>
+          </initialAnnouncements>
+        </discovery_config>
         <!-- a unicast locator keeps the default multicast one from being made -->
         <metatrafficUnicastLocatorList><locator/></metatrafficUnicastLocatorList>
         <initialPeersList>

@@ -8,7 +8,7 @@ scripts/sweep.py, scripts/section6_studies.py and scripts/fig13_study.py.
 """
 
 from .maps import study_results
-from .runner import ProgressBar, SweepOutcome, decode, run_sweep
+from .runner import ProgressBar, SweepOutcome, decode, run_sweep, sweep_client
 from .store import SweepFile, read_sweep_file
 from .tasks import (
     FIG13_CASES,
@@ -38,5 +38,6 @@ __all__ = [
     "read_sweep_file",
     "run_sweep",
     "section6_sweep",
+    "sweep_client",
     "study_results",
 ]
