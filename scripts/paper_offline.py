@@ -22,14 +22,13 @@ for pkg in ("ballscrew_sim", "nctf_controller", "nctf_bringup"):
     sys.path.insert(0, str(ROOT / "ros2_ws/src" / pkg))
 
 from ballscrew_sim.plant import BallscrewPlant  # noqa: E402
-from nctf_controller.procedure import (  # noqa: E402
+from nctf_controller.paper_table import (  # noqa: E402
     PaperSummary,
-    ProcedureConfig,
     format_table,
     paper_table,
-    run_procedure,
     summarise,
 )
+from nctf_controller.procedure import ProcedureConfig, run_procedure  # noqa: E402
 from nctf_controller.stage import InProcessStage  # noqa: E402
 
 

@@ -31,7 +31,8 @@ sys.path.insert(0, str(ROOT / "scripts"))
 from graph import Graph  # noqa: E402
 from nctf_bringup.client import GraphClient  # noqa: E402
 from nctf_bringup.paper_report import summary_from_bag, write_report  # noqa: E402
-from nctf_controller.procedure import ProcedureConfig, format_table, paper_table  # noqa: E402
+from nctf_controller.paper_table import format_table, paper_table  # noqa: E402
+from nctf_controller.procedure import ProcedureConfig  # noqa: E402
 from nctf_msgs.msg import Progress  # noqa: E402
 from nctf_msgs.srv import RunFullTuning  # noqa: E402
 

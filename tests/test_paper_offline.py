@@ -10,7 +10,8 @@ import math
 
 import pytest
 from ballscrew_sim.plant import BallscrewPlant
-from nctf_controller.procedure import ProcedureConfig, fig9_mean_gap, run_procedure, summarise
+from nctf_controller.paper_table import fig9_mean_gap, summarise
+from nctf_controller.procedure import ProcedureConfig, run_procedure
 from nctf_controller.stage import InProcessStage
 
 
@@ -125,7 +126,7 @@ def test_fig13_time_to_reach_10nm_is_about_unchanged_by_the_antiwindup(res):
 
 
 def test_paper_table_meets_every_claim_but_the_fig13_timing(res):
-    from nctf_controller.procedure import paper_table
+    from nctf_controller.paper_table import paper_table
 
     rows = paper_table(summarise(res))
     assert len(rows) == 18

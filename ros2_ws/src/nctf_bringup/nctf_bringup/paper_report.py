@@ -3,7 +3,7 @@
 The bag's experiment markers say which run was which (tags such as "fig13:with"); each
 run's samples are rebuilt from the bag and measured with the tuner's own functions
 (nctf_bringup.bag.extract). From those this module assembles the PaperSummary that
-nctf_controller.procedure.paper_table turns into the table, so the live tuner, the
+nctf_controller.paper_table.paper_table turns into the table, so the live tuner, the
 offline script and the report share one set of claims.
 """
 
@@ -18,7 +18,7 @@ from typing import Any
 from nctf_common.timing import SAMPLE_PERIOD_S
 from nctf_controller.design import linear_zeta_limit, macro_model, zeta_prac
 from nctf_controller.metrics import StaircaseResult, StepMetrics
-from nctf_controller.procedure import PaperSummary, TableRow, format_table
+from nctf_controller.paper_table import PaperSummary, TableRow, format_table
 
 from .bag.extract import experiment_table
 from .bag.reader import BagReader

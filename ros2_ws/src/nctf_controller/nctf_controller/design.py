@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
+    "COMPENSATORS_OMEGA_N_T",
+    "MARGIN_OF_SAFETY",
     "Compensator",
     "closed_loop_matrix",
     "closed_loop_spectral_radius",
@@ -36,6 +38,11 @@ __all__ = [
     "pi_gains",
     "zeta_prac",
 ]
+
+COMPENSATORS_OMEGA_N_T = (0.02, 0.1, 0.3)
+"""omega_n T of the paper's compensators A, B, C (Fig. 10, Section 4.2)."""
+MARGIN_OF_SAFETY = 0.6
+"""The paper's margin of safety: each compensator at zeta = 0.4 zeta_prac (Fig. 10)."""
 
 
 def _positive(name: str, value: float) -> float:
@@ -169,7 +176,7 @@ def design_compensators(
     K: float,
     T: float,
     omega_n_T_values: Sequence[float],
-    margin: float = 0.6,
+    margin: float = MARGIN_OF_SAFETY,
     names: Sequence[str] = ("A", "B", "C"),
 ) -> list[Compensator]:
     """Compensators at a margin of safety below zeta_prac, Section 4.2 (Fig. 10).

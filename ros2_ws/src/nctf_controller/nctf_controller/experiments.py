@@ -19,6 +19,17 @@ from .metrics import StaircaseResult, StepMetrics, staircase_resolution, step_me
 from .nct import Nct, NctBuild, build_nct
 from .stage import ControlSetup, RunRecord, Stage, samples
 
+OSCILLATION_THRESHOLD_M = 30e-9
+"""Amplitude above which a trial counts as oscillating: six times the ~5 nm sensor
+noise band (detect_sustained_oscillation)."""
+GAIN_TRIAL_STEP_M = 1e-6
+"""Step of each trial of the ultimate-gain and stability-limit searches: the paper's
+2.4 A s/mm is reported with a 1 um step (KPu depends on the excitation)."""
+GAIN_TRIAL_DURATION_S = 0.5
+"""Stage time of each such trial."""
+KP_START_A_S_PER_M = 500.0
+"""Where the ultimate-gain search starts raising KP (0.5 A s/mm, stable on any stage
+the paper describes)."""
 WARM_UP_HOLD = 10
 """Samples the warm-up's sinusoidal reference is held for (2 ms)."""
 
@@ -112,7 +123,7 @@ def detect_sustained_oscillation(
     error_m: np.ndarray,
     sample_period_s: float,
     window_s: float = 0.1,
-    min_amplitude_m: float = 30e-9,
+    min_amplitude_m: float = OSCILLATION_THRESHOLD_M,
     min_growth: float = 0.7,
 ) -> OscillationVerdict:
     """Continuous oscillation at the end of a run, robust to noise and to slow decay.
@@ -170,14 +181,14 @@ def _step_trial(
 def ultimate_gain_search(
     stage: Stage,
     nct: Nct,
-    kp_start: float = 500.0,
+    kp_start: float = KP_START_A_S_PER_M,
     kp_max: float = 20000.0,
-    step_m: float = 1e-6,
+    step_m: float = GAIN_TRIAL_STEP_M,
     start_m: float = 10e-3,
-    duration_s: float = 0.5,
+    duration_s: float = GAIN_TRIAL_DURATION_S,
     rel_tol: float = 0.02,
     abs_tol: float = 0.0,
-    min_amplitude_m: float = 30e-9,
+    min_amplitude_m: float = OSCILLATION_THRESHOLD_M,
     progress: Progress = _quiet,
     max_bisections: int = 0,
 ) -> UltimateGainResult:
@@ -237,11 +248,11 @@ def stability_limit_search(
     omega_n_T: float,
     zeta_start: float,
     zeta_max: float,
-    step_m: float = 1e-6,
+    step_m: float = GAIN_TRIAL_STEP_M,
     start_m: float = 10e-3,
-    duration_s: float = 0.5,
+    duration_s: float = GAIN_TRIAL_DURATION_S,
     rel_tol: float = 0.03,
-    min_amplitude_m: float = 30e-9,
+    min_amplitude_m: float = OSCILLATION_THRESHOLD_M,
     abs_tol: float = 0.0,
 ) -> StabilityLimitPoint:
     """Fix omega_n*T and raise zeta with the PI NCTF (Eq. 3 gains) until instability;

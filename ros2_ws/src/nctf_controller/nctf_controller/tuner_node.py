@@ -49,15 +49,16 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from . import experiments as ex
-from .design import Compensator, design_compensators, zeta_prac
-from .nct import Nct
-from .procedure import (
-    ProcedureConfig,
-    paper_table,
-    run_procedure,
-    step_duration_s,
-    summarise,
+from .design import (
+    COMPENSATORS_OMEGA_N_T,
+    MARGIN_OF_SAFETY,
+    Compensator,
+    design_compensators,
+    zeta_prac,
 )
+from .nct import Nct
+from .paper_table import paper_table, summarise
+from .procedure import ProcedureConfig, run_procedure, step_duration_s
 from .ros_stage import CancelledError, RosStage, StageError, to_yaml
 from .stage import ControlSetup, RunRecord
 
@@ -87,6 +88,17 @@ def _finite(name: str, v: float, lo: float = -math.inf, hi: float = math.inf) ->
 
 def _or_default(v: float, default: float) -> float:
     return default if v == 0.0 else v
+
+
+def _trial_args(req) -> tuple[float, float, float]:
+    """The gain trials' step (m), duration (s) and oscillation threshold (m) of a
+    find_ultimate_gain or check_stability_limit request, 0 meaning the default."""
+    return (_finite("step_m", _or_default(req.step_m, ex.GAIN_TRIAL_STEP_M), 1e-9, 1e-3),
+            _finite("trial_duration_s",
+                    _or_default(req.trial_duration_s, ex.GAIN_TRIAL_DURATION_S), 0.25, 10.0),
+            _finite("oscillation_threshold_m",
+                    _or_default(req.oscillation_threshold_m, ex.OSCILLATION_THRESHOLD_M),
+                    1e-9, 1e-3))
 
 
 def _alpha_and_k(req, ol: ex.OpenLoopResult | None) -> tuple[float, float]:
@@ -348,16 +360,14 @@ class TunerNode(Node):
 
     def find_ultimate_gain(self, req, res) -> dict:
         ol = self._need_open_loop()
-        lo = _finite("kp_min_a_s_per_mm", _or_default(req.kp_min_a_s_per_mm, 0.5), 1e-3, 1e3)
+        lo = _finite("kp_min_a_s_per_mm",
+                     _or_default(req.kp_min_a_s_per_mm, ex.KP_START_A_S_PER_M / 1e3), 1e-3, 1e3)
         if not (math.isfinite(req.kp_max_a_s_per_mm) and req.kp_max_a_s_per_mm > lo):
             raise ValueError("kp_max_a_s_per_mm must be a finite upper bound above kp_min: "
                              "an ultimate-gain search needs one")
         hi = _finite("kp_max_a_s_per_mm", req.kp_max_a_s_per_mm, lo, 1e3)
-        step = _finite("step_m", _or_default(req.step_m, 1e-6), 1e-9, 1e-3)
-        dur = _finite("trial_duration_s", _or_default(req.trial_duration_s, 0.5), 0.25, 10.0)
+        step, dur, amp = _trial_args(req)
         tol = _finite("tolerance_a_s_per_mm", req.tolerance_a_s_per_mm, 0.0, hi)
-        amp = _finite("oscillation_threshold_m", _or_default(req.oscillation_threshold_m,
-                                                              30e-9), 1e-9, 1e-3)
         alpha, K = _alpha_and_k(req, ol)
         ug = ex.ultimate_gain_search(self.stage, ol.nct, lo * 1e3, hi * 1e3, step,
                                      self._start_m(), dur, abs_tol=tol * 1e3,
@@ -390,11 +400,11 @@ class TunerNode(Node):
         need_ol = req.load or not (req.alpha_per_s and req.k_m_per_a_s)
         ol = self._need_open_loop() if need_ol else None
         alpha, K = _alpha_and_k(req, ol)
-        wts = list(req.omega_n_t) or [0.02, 0.1, 0.3]
+        wts = list(req.omega_n_t) or list(COMPENSATORS_OMEGA_N_T)
         names = list(req.names) or [chr(ord("A") + i) for i in range(len(wts))]
         for w in wts:
             _finite("omega_n_t", w, 1e-4, 2.0)
-        margin = _finite("margin", _or_default(req.margin, 0.6), 0.0, 0.99)
+        margin = _finite("margin", _or_default(req.margin, MARGIN_OF_SAFETY), 0.0, 0.99)
         comps = design_compensators(kpu, alpha, K, T, wts, margin, names)
         self.compensators = comps
         if req.load:
@@ -412,10 +422,7 @@ class TunerNode(Node):
             raise ValueError("no KPu: run find_ultimate_gain first")
         wts = [_finite("omega_n_t", w, 1e-4, 2.0) for w in req.omega_n_t] or \
             list(ProcedureConfig().fig9_omega_n_T)
-        step = _finite("step_m", _or_default(req.step_m, 1e-6), 1e-9, 1e-3)
-        dur = _finite("trial_duration_s", _or_default(req.trial_duration_s, 0.5), 0.25, 10.0)
-        amp = _finite("oscillation_threshold_m",
-                      _or_default(req.oscillation_threshold_m, 30e-9), 1e-9, 1e-3)
+        step, dur, amp = _trial_args(req)
         ztol = _finite("zeta_tolerance", req.zeta_tolerance, 0.0, 1e3)
         pts, zps = [], []
         for i, w in enumerate(wts):
