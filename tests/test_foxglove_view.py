@@ -103,7 +103,12 @@ def test_channels_schemas_and_a_run_started_through_the_view_seen_in_decoded_sta
         after = decoded_positions(c, sub, store, ch["schemaName"])
         moved = max(abs(m.position_m - x0) for _t, m in after[len(before):])
         assert moved > 0.1 * abs(res.final_displacement_m) > 0, (moved, res.message)
-        assert c.got.times and c.got.times[-1] >= after[-1][0]  # server time: sim time
+        # server time: sim time, up to the newest sample's (broadcast after the sample's
+        # frame: on a loaded machine a 1 s pump once ended with the sample at 4.0772 s
+        # and the last time frame at 4.053 s)
+        c.until(lambda: c.got.times and c.got.times[-1] >= after[-1][0], 10,
+                f"server time at the newest sample's {after[-1][0]} ns (last: "
+                f"{c.got.times[-1:]})")
 
 
 def test_parameters_are_read_and_set_through_the_view_and_a_refusal_keeps_the_value(graph):

@@ -54,6 +54,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
+from .drive import CommandStats, LockstepHold, RealtimeDrive
 from .params import StageParams, condition_warms_up, flat_params, friction_condition, from_flat
 from .plant import FAULT_NUMERICAL, BallscrewPlant
 
@@ -76,8 +77,6 @@ NODE_PARAMS: dict[str, tuple[object, str]] = {
 }
 READ_ONLY = ("time_mode", "stream_depth", "sample_period_s")
 
-RESUMED_LOG_TICKS = 5000
-"""Realtime: a command stream back after this many ticks (1 s) without is logged."""
 _INT_PARAMS = ("watchdog_samples", "clock_every", "stats_every", "truth_every")
 """Counts in samples, >= 1; read per sample from attributes, refreshed on a change."""
 
@@ -149,23 +148,17 @@ class SimNode(Node):
         self._lock = threading.Lock()
         self.k = 0  # global sample index: never goes backwards
         self._resets = 0  # StageState.reset_count: resets (and friction changes) served
-        self._held = False
-        self._hold_at: int | None = None  # lockstep: hold once this sample is published
+        self.hold = LockstepHold()
         self._failed = ""  # why the plant failed (the drive is off), until reset
         self._last_reading: tuple[float, int] = (0.0, 0)  # laser (m), encoder (counts)
         self._condition = self.cfg["friction_condition"]
         self._friction_values: tuple[float, float] | None = None  # set_friction's override
         self.plant = self._build_plant()
         self.plant.reset(self.cfg["initial_position_m"])
-        self._counters = dict(late=0, missing=0, watchdog=0, bad=0)
-        self._lat_sum, self._lat_max, self._lat_n = 0.0, 0.0, 0
+        self.stats = CommandStats()
         self._sent_wall = time.perf_counter()
         self._stats_wall = (time.perf_counter(), 0)
-        self._latest_cmd: tuple[int, float] | None = None
-        self._rt_since_cmd = 0  # realtime: ticks since the last fresh command
-        self._rt_last_seen = -1
-        self._rt_taken_tick = -1  # realtime: the tick (= sample it made) that took it
-        self._rt_current = 0.0  # realtime: current of the last fresh command (A)
+        self.drive = RealtimeDrive(int(self.cfg["watchdog_samples"]))
         self._refresh_counts()
         self.get_logger().info(
             f"ballscrew_sim up: {mode}, friction {self._condition}, "
@@ -217,8 +210,9 @@ class SimNode(Node):
     def _refresh_counts(self) -> None:
         """The per-sample code reads these instead of converting cfg values each time."""
         self._publish_truth = bool(self.cfg["publish_truth"])
-        (self._watchdog, self._clock_every, self._stats_every,
+        (watchdog, self._clock_every, self._stats_every,
          self._truth_every) = (int(self.cfg[name]) for name in _INT_PARAMS)
+        self.drive.watchdog_samples = watchdog
 
     def _friction_params(self, condition: str, values: tuple[float, float] | None
                          ) -> StageParams:
@@ -280,11 +274,9 @@ class SimNode(Node):
         m.header.stamp = stamp
         m.time_mode = "lockstep" if self.lockstep else "realtime"
         m.samples = k
-        m.late_commands = self._counters["late"]
-        m.missing_commands = self._counters["missing"]
-        m.watchdog_trips = self._counters["watchdog"]
-        m.max_command_latency_s = self._lat_max
-        m.mean_command_latency_s = self._lat_sum / self._lat_n if self._lat_n else 0.0
+        st = self.stats
+        m.late_commands, m.missing_commands, m.watchdog_trips = st.late, st.missing, st.watchdog
+        m.max_command_latency_s, m.mean_command_latency_s = st.latency_max_s, st.mean_latency_s
         dt = now - wall0
         m.real_time_factor = (k - k0) * self.plant.params.sample_period_s / dt if dt > 0 else 0.0
         self._stats_wall = (now, k)
@@ -295,7 +287,7 @@ class SimNode(Node):
         k, current = cdr.read_current_command(data)
         if math.isfinite(current):
             return k, current
-        self._counters["bad"] += 1
+        self.stats.bad += 1
         self.get_logger().error(
             f"refused non-finite current command {current!r} A for sample {k}; "
             "applying 0 A", throttle_duration_sec=1.0)
@@ -305,33 +297,27 @@ class SimNode(Node):
         k, current = self._command(data)
         lat = time.perf_counter() - self._sent_wall
         if not self.lockstep:
-            if k < self.k:  # the tick that should have applied it (k + 1) has passed
-                self._counters["late"] += 1
+            if self.drive.offer(k, current, self.k):
+                self.stats.add_latency(lat)
             else:
-                self._lat_sum += lat
-                self._lat_n += 1
-                self._lat_max = max(self._lat_max, lat)
-            self._latest_cmd = (k, current)
+                self.stats.late += 1
             return
         with self._lock:
-            if self._held or k != self.k:
+            if not self.hold.takes(k, self.k):
                 return  # a duplicate, or an answer to an older sample
-            self._lat_sum += lat
-            self._lat_n += 1
-            self._lat_max = max(self._lat_max, lat)
+            self.stats.add_latency(lat)
             self._advance(current)
-            if self._hold_at is not None and self.k >= self._hold_at:
-                self._held, self._hold_at = True, None
+            self.hold.stepped(self.k)
 
     def _lockstep_watch(self) -> None:
         """Lockstep holds while nobody answers (the stage does not move: sim time stops);
         count it, report it on stage/timing, and resend the sample in case it was lost."""
         with self._lock:
-            if self._held:
+            if self.hold.held:
                 return
             waited = time.perf_counter() - self._sent_wall
             if waited > float(self.cfg["lockstep_resend_s"]):
-                self._counters["missing"] += 1
+                self.stats.missing += 1
                 self.get_logger().warn(
                     f"lockstep: no command for sample {self.k} after {waited:.1f} s; "
                     "holding and resending", throttle_duration_sec=5.0)
@@ -341,37 +327,23 @@ class SimNode(Node):
 
     def realtime_tick(self) -> None:
         """One 5 kHz tick: apply the command answering the last published sample (or hold
-        the last one: missing), integrate one period, publish the next sample."""
+        the last one: missing; RealtimeDrive decides), integrate one period, publish the
+        next sample."""
         with self._lock:
-            cmd = self._latest_cmd
-            limit = self._watchdog
-            # Only a command answering one of the last `limit` samples is fresh: a stale
-            # one (delivered late, e.g. from a controller that has died since) neither
-            # feeds the watchdog nor drives the motor.
-            if cmd is not None and cmd[0] != self._rt_last_seen and self.k - cmd[0] < limit:
-                if self._rt_last_seen < 0 or self._rt_since_cmd >= RESUMED_LOG_TICKS:
-                    self.get_logger().info(
-                        f"commands {'resumed' if self._rt_last_seen >= 0 else 'started'}: "
-                        f"answering sample {cmd[0]}, taken at tick {self.k + 1} after "
-                        f"{self._rt_since_cmd} ticks without")
-                self._rt_last_seen, self._rt_since_cmd = cmd[0], 0
-                self._rt_taken_tick = self.k + 1
-                self._rt_current = cmd[1]
-            else:
-                self._rt_since_cmd += 1
-            if cmd is None or cmd[0] != self.k:
-                self._counters["missing"] += 1
-            current = self._rt_current
-            if self._rt_since_cmd >= limit:
-                if self._rt_since_cmd == limit:
-                    self._counters["watchdog"] += 1
-                    self.get_logger().error(
-                        f"watchdog: no command for {limit} samples, current set to 0 A "
-                        f"at tick {self.k + 1} (last command, answering sample "
-                        f"{self._rt_last_seen}, taken at tick {self._rt_taken_tick})")
-                current = 0.0
-            if not self._held:
-                self._advance(current)
+            tick = self.drive.tick(self.k)
+            d = self.drive
+            if tick.stream:
+                self.get_logger().info(
+                    f"commands {tick.stream}: answering sample {d.last_answering}, taken at "
+                    f"tick {d.taken_at_tick} after {tick.without_ticks} ticks without")
+            self.stats.missing += tick.missing
+            if tick.tripped:
+                self.stats.watchdog += 1
+                self.get_logger().error(
+                    f"watchdog: no command for {d.watchdog_samples} samples, current set to "
+                    f"0 A at tick {self.k + 1} (last command, answering sample "
+                    f"{d.last_answering}, taken at tick {d.taken_at_tick})")
+            self._advance(tick.current_a)
 
     def _advance(self, current_a: float) -> None:
         """Step the plant one sample and publish it. A plant that fails numerically
@@ -414,14 +386,13 @@ class SimNode(Node):
                 res.success, res.message = False, f"reset refused: {exc or repr(exc)}"
                 return res
             self._after_reset()
-            self._hold_at = None
+            self.hold.reset(bool(req.hold) and self.lockstep)
             res.sample_index = self.k
             res.laser_position_m = self.plant.sample().laser_m
-            self._held = bool(req.hold) and self.lockstep
-            res.held = self._held
+            res.held = self.hold.held
             res.success = True
             res.message = f"stage at rest at {x0 * 1e3:.6f} mm, sample {self.k}"
-            if not self._held and self.lockstep:
+            if not self.hold.held and self.lockstep:
                 self._publish_sample()
         self.get_logger().info(res.message + (" (held)" if res.held else ""))
         return res
@@ -439,11 +410,9 @@ class SimNode(Node):
             if self._failed:
                 res.success, res.message = False, f"release refused: {self._failed}"
                 return res
-            self._hold_at = None
-            if not self._held:
+            if not self.hold.release():
                 res.success, res.message = True, "not held"
                 return res
-            self._held = False
             self._publish_sample()
         res.success, res.message = True, f"released at sample {self.k}"
         return res
@@ -460,12 +429,11 @@ class SimNode(Node):
                 res.success, res.message = False, f"run_until refused: {self._failed}"
                 return res
             until = int(req.until_index)
-            if until <= self.k:  # got there already: a repeat, or nothing to run
+            was_held = self.hold.run_until(until, self.k)
+            if was_held is None:  # got there already: a repeat, or nothing to run
                 res.success, res.message = True, f"at sample {self.k}, not before {until}"
                 return res
-            self._hold_at = until
-            if self._held:
-                self._held = False
+            if was_held:
                 self._publish_sample()
         res.success, res.message = True, f"running from sample {res.sample_index} to {until}"
         return res
@@ -486,7 +454,7 @@ class SimNode(Node):
             self._params_dirty = False  # the new plant has the current parameters
             self.plant.reset(min(max(x, params.travel_min_m), params.travel_max_m))
             self._after_reset()
-            if self.lockstep and not self._held:
+            if self.lockstep and not self.hold.held:
                 self._publish_sample()
         res.success, res.condition = True, name
         res.tfmax_n_m = params.friction.coulomb_nm
