@@ -42,8 +42,8 @@ from nctf_msgs.srv import LoadNct, SetControllerMode  # noqa: E402
 SIM = {"stats_every": 50}  # a report every 10 ms of sim time: the rate's resolution
 SETS: dict[str, tuple[str, ...]] = {
     "no subscription": (),
-    "controller/state": ("/controller/state",),
-    "layout (controller/state + stage/state)": ("/controller/state", "/stage/state"),
+    "controller/state (the layout)": ("/controller/state",),
+    "controller/state + stage/state": ("/controller/state", "/stage/state"),
     "all four streams": ("/controller/state", "/stage/state", "/stage/truth",
                          "/stage/current_command"),
 }
