@@ -41,8 +41,8 @@ from ballscrew_sim.plant import BallscrewPlant  # noqa: E402
 from nctf_bringup.sweeps import antiwindup_sweep  # noqa: E402
 from nctf_bringup.sweeps.cli import add_run_options, run  # noqa: E402
 from nctf_bringup.sweeps.tasks import FIG13_BASE  # noqa: E402
+from nctf_controller.in_process_stage import InProcessStage  # noqa: E402
 from nctf_controller.procedure import run_procedure  # noqa: E402
-from nctf_controller.stage import InProcessStage  # noqa: E402
 
 
 def trace() -> None:

@@ -22,6 +22,7 @@ for pkg in ("ballscrew_sim", "nctf_controller", "nctf_bringup"):
     sys.path.insert(0, str(ROOT / "ros2_ws/src" / pkg))
 
 from ballscrew_sim.plant import BallscrewPlant  # noqa: E402
+from nctf_controller.in_process_stage import InProcessStage  # noqa: E402
 from nctf_controller.paper_table import (  # noqa: E402
     PaperSummary,
     format_table,
@@ -29,7 +30,6 @@ from nctf_controller.paper_table import (  # noqa: E402
     summarise,
 )
 from nctf_controller.procedure import ProcedureConfig, run_procedure  # noqa: E402
-from nctf_controller.stage import InProcessStage  # noqa: E402
 
 
 def main() -> int:

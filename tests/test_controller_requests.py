@@ -30,7 +30,7 @@ def test_a_run_too_long_to_record_is_refused_at_arming_not_in_the_sample_path():
         for n in (2**40, MAX_RUN_SAMPLES + 1):
             res = node._on_start_run(_request("huge", n), StartRun.Response())
             assert not res.success and f"must be in [1, {MAX_RUN_SAMPLES}]" in res.message
-        assert node.armed is None
+        assert node.runs.armed is None
         assert node._on_start_run(_request("fits", 3), StartRun.Response()).success
         _feed(node, range(0, 5))
         got = node._on_get_run(GetRun.Request(run_id="fits"), GetRun.Response())
@@ -47,12 +47,12 @@ def test_a_run_id_reused_for_another_run_is_refused_and_a_retry_is_the_same_run(
         again = node._on_start_run(_request("r", 2), StartRun.Response())
         assert again.success and "already armed" in again.message
         _feed(node, range(0, 4))
-        assert node.run is None and "r" in node.traces
+        assert node.runs.run is None and "r" in node.runs.traces
         again = node._on_start_run(_request("r", 2), StartRun.Response())
-        assert again.success and node.armed is None  # nothing armed twice
+        assert again.success and node.runs.armed is None  # nothing armed twice
         res = node._on_start_run(_request("r", 2, start=10), StartRun.Response())
         assert not res.success and "armed with another request" in res.message, res.message
-        assert node.armed is None
+        assert node.runs.armed is None
 
 
 def test_parameters_are_refused_while_a_run_is_armed_or_going_and_taken_after_it():
@@ -67,7 +67,7 @@ def test_parameters_are_refused_while_a_run_is_armed_or_going_and_taken_after_it
             assert node.get_parameter("pid.p").value == old
             _feed(node, [0, 1])  # the run starts at sample 1
         _feed(node, range(2, 5))
-        assert node.run is None and node.armed is None
+        assert node.runs.run is None and node.runs.armed is None
         (res,) = node.set_parameters([Parameter("pid.p", value=old + 1.0)])
         assert res.successful, res.reason
         assert node.get_parameter("pid.p").value == old + 1.0

@@ -44,7 +44,7 @@ def test_a_run_armed_before_a_simulator_restart_ends_unstarted_with_the_reason(c
     assert res.done and res.samples_done == 0
     assert "not started: simulator restarted" in res.fault
     assert "1009 to 0" in res.fault, res.fault
-    assert controller.run is None and controller.armed is None
+    assert controller.runs.run is None and controller.runs.armed is None
 
 
 def test_a_run_armed_without_a_restart_starts_at_its_index_and_completes(controller):

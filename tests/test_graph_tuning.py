@@ -24,9 +24,9 @@ from graph_helpers import Graph
 from graph_helpers import graph as graph_mod
 from nctf_bringup.client import GraphClient
 from nctf_controller import experiments as ex
+from nctf_controller.in_process_stage import InProcessStage
 from nctf_controller.paper_table import paper_table, summarise
 from nctf_controller.procedure import ProcedureConfig, run_procedure
-from nctf_controller.stage import InProcessStage
 from nctf_msgs.srv import (
     FindUltimateGain,
     ResetStage,

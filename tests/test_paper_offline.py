@@ -10,9 +10,9 @@ import math
 
 import pytest
 from ballscrew_sim.plant import BallscrewPlant
+from nctf_controller.in_process_stage import InProcessStage
 from nctf_controller.paper_table import fig9_mean_gap, summarise
 from nctf_controller.procedure import ProcedureConfig, run_procedure
-from nctf_controller.stage import InProcessStage
 
 
 class WarmthLoggingStage(InProcessStage):

@@ -19,7 +19,7 @@ from ballscrew_sim.plant import BallscrewPlant
 from graph_helpers import Graph
 from nctf_bringup.client import GraphClient
 from nctf_controller import experiments as ex
-from nctf_controller.stage import InProcessStage
+from nctf_controller.in_process_stage import InProcessStage
 from nctf_msgs.srv import RunOpenLoop
 
 pytestmark = pytest.mark.slow

@@ -46,8 +46,9 @@ from ballscrew_sim.params import SECTION6_TFMAX_NM, StageParams, friction_condit
 from ballscrew_sim.plant import BallscrewPlant
 from nctf_controller import experiments as ex
 from nctf_controller.design import linear_kpu, linear_zeta_limit, macro_model, pi_gains, zeta_prac
+from nctf_controller.in_process_stage import InProcessStage
 from nctf_controller.nct import Nct, NctBuild, build_nct
-from nctf_controller.stage import ControlSetup, InProcessStage, samples
+from nctf_controller.stage import ControlSetup, samples
 
 __all__ = [
     "CASE1_ALPHA_C",

@@ -44,13 +44,12 @@ from rclpy.node import Node
 
 from .control_law import IDLE, MODES, NCTF, OPEN_LOOP, P_NCTF, PID, ControllerCore
 from .nct import Nct
-from .runs import Run, RunSpec
+from .runs import RunBook, RunSpec
 from .stage import ControlSetup
 
 NODE_NAME = "nctf_controller"
 NO_STAGE_WARN_S = 10.0
 """Wall time after start-up at which a controller that has heard no stage sample says so."""
-MAX_TRACES = 8  # finished run traces kept for get_run
 
 _GAIN = FloatingPointRange(from_value=0.0, to_value=1e9, step=0.0)
 PARAMS: dict[str, tuple[object, str, FloatingPointRange | None]] = {
@@ -135,9 +134,7 @@ class ControllerNode(Node):
         self.last_sample_wall = time.monotonic()
         self._armed_wall = self.last_sample_wall
         self._state_every = int(self.cfg["state_every"])
-        self.armed: tuple[RunSpec, int] | None = None
-        self.run: Run | None = None
-        self.traces: dict[str, Run] = {}
+        self.runs = RunBook()
         self._restore: ControlSetup | None = None
         self._lock = threading.Lock()
 
@@ -188,12 +185,12 @@ class ControllerNode(Node):
                 self.pub_cmd.publish(cdr.current_command(sec, nsec, k, self.last_cmd))
                 return
             restarted = 0 <= k < self.last_k  # the simulator's index never goes back
-            if restarted and self.armed is not None:
+            if restarted and self.runs.armed is not None:
                 self._fail_armed(f"simulator restarted (sample index went back from "
                                  f"{self.last_k} to {k}) after the run was armed")
             periods = 1
             reset = self.last_k >= 0 and resets != self.last_resets
-            if self.armed is not None and (self.armed[1] < 0 or k >= self.armed[1]):
+            if self.runs.due(k):
                 self._start_run(x, k)
             elif self.last_k >= 0 and k > self.last_k + 1 and not reset:
                 # samples this controller never got (realtime: it fell behind; the stage
@@ -205,12 +202,12 @@ class ControllerNode(Node):
                     why = (f"simulator restarted (sample index went back from {self.last_k}"
                            f" to {k})" if restarted else
                            f"stage reset mid-run (sample {self.last_k} -> {k})")
-                    if self.run is not None:
+                    if self.runs.run is not None:
                         self._finish_run(why)
                     elif restarted:
                         self.get_logger().warn(f"{why}; controller state reset")
                 self.core.reset(x)  # first sample seen, or the stage restarted
-            run = self.run
+            run = self.runs.run
             ref = run.reference() if run is not None else self._hold_reference(x)
             try:
                 u = self.core.step(x, ref, periods)
@@ -234,7 +231,7 @@ class ControllerNode(Node):
         self.get_logger().warn(f"missed {n} stage sample(s) ({self.missed_samples} since "
                                "start-up): realtime, the controller fell behind",
                                throttle_duration_sec=5.0)
-        run = self.run
+        run = self.runs.run
         if run is not None:
             run.hold(n)
             if run.done:
@@ -248,7 +245,8 @@ class ControllerNode(Node):
     def _publish_state(self, sec: int, nsec: int, k: int, x: float, ref: float,
                        u: float) -> None:
         c = self.core.state()
-        opts = (self.run.spec.setup if self.run is not None else self.setup).options
+        run = self.runs.run
+        opts = (run.spec.setup if run is not None else self.setup).options
         self.pub_state.publish(cdr.controller_state(
             sec, nsec, k, c.mode,
             (ref, x, c.e, c.e_rate, c.nct_rate, c.up, c.uo, c.ui, c.uo + c.ui, u),
@@ -256,20 +254,15 @@ class ControllerNode(Node):
 
     # -- runs -------------------------------------------------------------------------
     def _start_run(self, x: float, k: int) -> None:
-        spec, _ = self.armed
-        self.armed = None
         self._restore = self.setup
-        self.core.configure(**spec.setup.kwargs())
+        run = self.runs.start(k)
+        self.core.configure(**run.spec.setup.kwargs())
         self.core.reset(x)
-        self.run = Run(spec, k)
 
     def _finish_run(self, fault: str) -> None:
-        run = self.run
+        run = self.runs.finish(fault)
         if fault:
-            run.fault = fault
             self.get_logger().error(f"run {run.spec.run_id}: {fault}")
-        self._keep_trace(run)
-        self.run = None
         self.reference_m = run.spec.reference_m[-1]
         self._apply(self._restore or ControlSetup(IDLE))
 
@@ -277,29 +270,17 @@ class ControllerNode(Node):
         """End the armed run unstarted: its start index was on the timeline of a
         simulator that is gone, so it must not start on the new one's. Its trace (no
         samples, fault `why`) tells the tuner what happened."""
-        spec, start = self.armed
-        self.armed = None
-        run = Run(spec, start)
-        run.fault = f"not started: {why}"
-        self.get_logger().error(f"run {spec.run_id}: {run.fault}")
-        self._keep_trace(run)
-
-    def _keep_trace(self, run: Run) -> None:
-        self.traces[run.spec.run_id] = run
-        while len(self.traces) > MAX_TRACES:
-            self.traces.pop(next(iter(self.traces)))
+        run = self.runs.fail_armed(why)
+        self.get_logger().error(f"run {run.spec.run_id}: {run.fault}")
 
     def _abort_run(self) -> str:
         """Idle is the safe stop and is never refused: it ends an armed or going run
         (its trace keeps what it has, with fault "aborted")."""
-        if self.armed is not None:
-            run_id, self.armed = self.armed[0].run_id, None
-            return run_id
-        if self.run is not None:
-            run_id = self.run.spec.run_id
+        if self.runs.run is not None:
+            run_id = self.runs.run.spec.run_id
             self._finish_run("aborted: controller set idle")
             return run_id
-        return ""
+        return self.runs.disarm()
 
     def _on_start_run(self, req: StartRun.Request, res: StartRun.Response):
         try:
@@ -319,34 +300,15 @@ class ControllerNode(Node):
             res.success, res.message = False, f"run refused: {exc}"
             return res
         with self._lock:
-            known = [s for s in (self.armed[0] if self.armed else None,
-                                 self.run.spec if self.run else None,
-                                 self.traces[req.run_id].spec if req.run_id in self.traces
-                                 else None) if s is not None and s.run_id == req.run_id]
-            if known and known[0].request == spec.request:
-                # the same request again (run_id makes start_run idempotent; in realtime
-                # the run may have started, or ended, meanwhile): the same run
-                res.success, res.message = True, f"run {req.run_id} already armed"
-                return res
-            if known:
-                res.success, res.message = False, (
-                    f"run refused: run {req.run_id} was armed with another request "
-                    "(controller/get_run has its trace); give a new run_id")
-                return res
-            if self.run is not None or self.armed is not None:
-                res.success, res.message = False, "run refused: another run is armed or going"
-                return res
-            self.armed = (spec, int(req.start_index))
-            self._armed_wall = time.monotonic()
-        res.success, res.message = True, f"run {req.run_id} armed ({spec.n_samples} samples)"
+            was_armed = self.runs.armed
+            res.success, res.message = self.runs.arm(spec, int(req.start_index))
+            if self.runs.armed is not was_armed:
+                self._armed_wall = time.monotonic()
         return res
 
     def _on_get_run(self, req: GetRun.Request, res: GetRun.Response):
         with self._lock:
-            run = self.traces.get(req.run_id)
-            going = (self.run is not None and self.run.spec.run_id == req.run_id) or (
-                self.armed is not None and self.armed[0].run_id == req.run_id)
-            progress = self.run.i if going and self.run is not None else 0
+            run, going, progress = self.runs.lookup(req.run_id)
             # since the last stage sample, or since the run was armed if that is later
             idle_s = time.monotonic() - max(self.last_sample_wall, self._armed_wall)
         if run is None:
@@ -410,8 +372,7 @@ class ControllerNode(Node):
                      rclpy.Parameter("pid.i", value=float(req.pid_ki_a_per_m_s)),
                      rclpy.Parameter("pid.d", value=float(req.pid_kd_a_s_per_m))]
         with self._lock:
-            if (self.run is not None or self.armed is not None) and (
-                    req.mode != IDLE or req.set_gains):
+            if self.runs.busy and (req.mode != IDLE or req.set_gains):
                 res.success, res.mode = False, self.setup.mode
                 res.message = ("mode change refused: a tuner run is armed or going "
                                "(only idle, without gains, may abort it)")
@@ -469,7 +430,8 @@ class ControllerNode(Node):
             self.reference_m = msg.position_m
 
     def _on_set_parameters(self, params) -> SetParametersResult:
-        if getattr(self, "run", None) is not None or getattr(self, "armed", None) is not None:
+        runs = getattr(self, "runs", None)  # None while the constructor declares them
+        if runs is not None and runs.busy:
             # the run keeps the set-up it was armed with and restores the one before it,
             # so a change now would be reported as taken and then lost
             return SetParametersResult(successful=False, reason=(

@@ -116,3 +116,93 @@ class Run:
             command_a=c[2].copy(), current_a=c[3].copy(), saturated=self._sat[:n].copy(),
             frozen=self._frozen[:n].copy(), fault=self.fault, missed_samples=self.missed,
         )
+
+
+MAX_TRACES = 8
+"""Finished runs whose traces a controller keeps for controller/get_run."""
+
+
+class RunBook:
+    """A controller's runs: at most one armed (waiting for its start sample) or going,
+    and the traces of the last MAX_TRACES finished ones by run_id. Plain bookkeeping; the
+    controller node holds its lock around every call and does the control side (the
+    core's set-up, the logging)."""
+
+    def __init__(self, max_traces: int = MAX_TRACES) -> None:
+        self.max_traces = max_traces
+        self.armed: tuple[RunSpec, int] | None = None
+        """(spec, start sample index; -1: the next sample)."""
+        self.run: Run | None = None
+        self.traces: dict[str, Run] = {}
+
+    @property
+    def busy(self) -> bool:
+        """A run is armed or going."""
+        return self.armed is not None or self.run is not None
+
+    def arm(self, spec: RunSpec, start_index: int) -> tuple[bool, str]:
+        """Arm `spec` to start at `start_index`; (success, message). The same request
+        again under its run_id is the same run (start_run is idempotent: in realtime it
+        may have started, or ended, meanwhile); another request under a known run_id, or
+        any run while one is armed or going, is refused."""
+        known = [s for s in (self.armed[0] if self.armed else None,
+                             self.run.spec if self.run else None,
+                             self.traces[spec.run_id].spec if spec.run_id in self.traces
+                             else None) if s is not None and s.run_id == spec.run_id]
+        if known and known[0].request == spec.request:
+            return True, f"run {spec.run_id} already armed"
+        if known:
+            return False, (f"run refused: run {spec.run_id} was armed with another request "
+                           "(controller/get_run has its trace); give a new run_id")
+        if self.busy:
+            return False, "run refused: another run is armed or going"
+        self.armed = (spec, start_index)
+        return True, f"run {spec.run_id} armed ({spec.n_samples} samples)"
+
+    def due(self, k: int) -> bool:
+        """The armed run starts at sample `k`."""
+        return self.armed is not None and (self.armed[1] < 0 or k >= self.armed[1])
+
+    def start(self, k: int) -> Run:
+        """Start the armed run at sample `k`."""
+        spec, _ = self.armed
+        self.armed = None
+        self.run = Run(spec, k)
+        return self.run
+
+    def finish(self, fault: str = "") -> Run:
+        """End the going run (with `fault` if not ""); its trace is kept."""
+        run, self.run = self.run, None
+        if fault:
+            run.fault = fault
+        self._keep(run)
+        return run
+
+    def fail_armed(self, why: str) -> Run:
+        """End the armed run unstarted: its trace has no samples and the fault
+        "not started: <why>"."""
+        spec, start = self.armed
+        self.armed = None
+        run = Run(spec, start)
+        run.fault = f"not started: {why}"
+        self._keep(run)
+        return run
+
+    def disarm(self) -> str:
+        """Forget the armed run (no trace: it never started); its run_id, or ""."""
+        if self.armed is None:
+            return ""
+        run_id, self.armed = self.armed[0].run_id, None
+        return run_id
+
+    def lookup(self, run_id: str) -> tuple[Run | None, bool, int]:
+        """(its finished trace or None, whether it is armed or going, samples done)."""
+        going = (self.run is not None and self.run.spec.run_id == run_id) or (
+            self.armed is not None and self.armed[0].run_id == run_id)
+        progress = self.run.i if going and self.run is not None else 0
+        return self.traces.get(run_id), going, progress
+
+    def _keep(self, run: Run) -> None:
+        self.traces[run.spec.run_id] = run
+        while len(self.traces) > self.max_traces:
+            self.traces.pop(next(iter(self.traces)))

@@ -31,8 +31,8 @@ from typing import Any
 
 from ballscrew_sim.params import StageParams, flat_params, from_flat
 from ballscrew_sim.plant import BallscrewPlant
+from nctf_controller.in_process_stage import InProcessStage
 from nctf_controller.procedure import ProcedureConfig, run_procedure
-from nctf_controller.stage import InProcessStage
 
 from .. import studies
 from ..studies import StudyConfig, StudyObject
