@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import statistics
 import sys
 import threading
@@ -34,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
 import rclpy  # noqa: E402
-from foxglove_client import FoxgloveClient  # noqa: E402
+from foxglove_client import FoxgloveClient, view_key, view_url  # noqa: E402
 from graph_helpers import Graph  # noqa: E402
 from nctf_msgs.msg import TimingStats  # noqa: E402
 from nctf_msgs.srv import LoadNct, SetControllerMode  # noqa: E402
@@ -96,22 +95,6 @@ class Probe:
         if s0 is None or s1 is None or s1 <= s0:
             return 0.0, 0.0
         return (s1 - s0) / (t1 - t0), (c1 - c0) / (s1 - s0) * 1e6
-
-
-def view_key(g: Graph) -> str:
-    """The process the view runs in: the composed stage's, or its own."""
-    return "stage" if g.view_in_stage else "view"
-
-
-def view_url(g: Graph) -> str:
-    log = next(p.log for p in g.procs if p.spec.key == view_key(g))
-    end = time.monotonic() + 30
-    while time.monotonic() < end:
-        m = re.search(r"Foxglove WebSocket server on (ws://\S+)", log.read_text())
-        if m:
-            return m.group(1)
-        time.sleep(0.1)
-    raise RuntimeError(f"the view did not say where it serves: {log}")
 
 
 def loop_pids(g: Graph) -> list[int]:

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The project's test command: set-up when needed (idempotent, about a second when
 # nothing changed), then pytest in the venv with the ROS 2 environment. Arguments go to
-# pytest, e.g. ./scripts/test.sh -m "not slow" or ./scripts/test.sh tests/test_plant.py
+# pytest, e.g. ./scripts/test.sh -m "not slow" or ./scripts/test.sh tests/unit/test_plant.py
 # pytest's exit 5 ("no tests collected") is turned into a failure.
 set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

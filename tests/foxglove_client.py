@@ -15,6 +15,7 @@ has a deadline.
 from __future__ import annotations
 
 import json
+import re
 import struct
 import time
 from dataclasses import dataclass, field
@@ -164,3 +165,21 @@ def typestore_for(channel: dict[str, Any]):
     store = get_typestore(Stores.EMPTY)
     store.register(get_types_from_msg(channel["schema"], channel["schemaName"]))
     return store
+
+
+def view_key(graph: Any) -> str:
+    """The key of the process a Graph's view runs in: the composed stage's, or its own."""
+    return "stage" if graph.view_in_stage else "view"
+
+
+def view_url(graph: Any, timeout_s: float = 30.0) -> str:
+    """A Graph's view's ws:// address, from the line its log prints once it serves (port
+    0: the system picked a free port, so tests never collide)."""
+    log = next(p.log for p in graph.procs if p.spec.key == view_key(graph))
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        m = re.search(r"Foxglove WebSocket server on (ws://\S+)", log.read_text())
+        if m:
+            return m.group(1)
+        time.sleep(0.1)
+    raise TimeoutError(f"no server line in {log}:\n{log.read_text()[-2000:]}")

@@ -14,7 +14,7 @@ entering it is the exact average over the sub-step of the LuGre torque with the 
 speed frozen at a midpoint predictor. The bristle equation is linear in z for a frozen
 speed, so its exponential update is exact and unconditionally stable however stiff the
 bristles are (sigma0 |w| / Tc reaches 1e5 1/s at full speed). The scheme is second
-order in h; tests/test_plant_accuracy.py measures it against solve_ivp.
+order in h; tests/unit/test_plant.py measures it against solve_ivp.
 """
 
 from __future__ import annotations

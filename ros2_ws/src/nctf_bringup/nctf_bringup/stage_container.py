@@ -21,7 +21,7 @@ controller's time_mode follows the simulator's here (one process, one time mode)
 
 Separate processes (ros2 run ballscrew_sim sim_node + ros2 run nctf_controller
 controller_node, or a controller of your own) talk over DDS as before and give the same
-lockstep result, sample for sample (tests/test_composed_stage.py).
+lockstep result, sample for sample (tests/graph/test_composed_stage.py).
 """
 
 from __future__ import annotations

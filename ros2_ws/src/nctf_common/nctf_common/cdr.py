@@ -1,7 +1,7 @@
 """The per-sample messages packed to and read from CDR bytes by hand (little endian, XCDR1
 as Fast DDS writes it), for the simulator and the controller: building and converting
 rclpy message objects cost a third of the simulator's time per sample, and more than the
-control law in the controller. tests/test_fast_cdr.py checks every function here field for
+control law in the controller. tests/unit/test_fast_cdr.py checks every function here field for
 field against rclpy's serializer.
 
 Layout: a 4-byte encapsulation header, then the message; offsets below are from the end

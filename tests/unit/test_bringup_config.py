@@ -17,7 +17,7 @@ import pytest
 import yaml
 from ballscrew_sim.params import StageParams, flat_params
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SRC = REPO / "ros2_ws" / "src"
 CONFIG = SRC / "nctf_bringup" / "config"
 

@@ -30,7 +30,7 @@ from nctf_bringup.sweeps import (
     sweep_client,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SRC = [str(ROOT / "ros2_ws/src" / p) for p in ("ballscrew_sim", "nctf_controller",
                                                 "nctf_bringup")]
 VENV_BIN = Path(sys.executable).parent

@@ -22,7 +22,7 @@ from nctf_bringup.bag.reader import BagReader
 
 pytestmark = pytest.mark.slow
 
-PUBLISHER = Path(__file__).resolve().parent / "bag_publisher.py"
+PUBLISHER = Path(__file__).resolve().parents[1] / "bag_publisher.py"
 LIB = REPO_INSTALL / "nctf_bringup" / "lib" / "nctf_bringup"
 SAMPLES = 25000  # 5 s of stage time at 5 kHz: ~105k messages
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 pytestmark = pytest.mark.slow
-SOAK = Path(__file__).resolve().parents[1] / "scripts" / "soak.py"
+SOAK = Path(__file__).resolve().parents[2] / "scripts" / "soak.py"
 
 
 def test_short_soak_records_every_message_with_flat_memory(tmp_path):

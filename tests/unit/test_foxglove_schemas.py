@@ -23,7 +23,7 @@ from nctf_bringup.bag.reader import BagReader
 from nctf_bringup.bag.recording import DEFAULT_TOPICS
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-MSG_DIR = Path(__file__).resolve().parents[1] / "ros2_ws" / "src" / "nctf_msgs" / "msg"
+MSG_DIR = Path(__file__).resolve().parents[2] / "ros2_ws" / "src" / "nctf_msgs" / "msg"
 PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16",
               "uint16", "int32", "uint32", "int64", "uint64", "string", "wstring"}
 RECORDED = sorted({spec.type for spec in DEFAULT_TOPICS.values()})

@@ -3,7 +3,7 @@
 The graph (the composed stage, as graph.py starts it by default, and the tuner) runs in
 lockstep on a private domain; the same procedure runs in-process on the same plant and
 seed (separate simulator and controller processes give the same samples as the composed
-stage: tests/test_composed_stage.py). Lockstep
+stage: tests/graph/test_composed_stage.py). Lockstep
 is deterministic, so the results must be identical, not just close, warm-up heating
 included: within an experiment the simulator steps exactly the runs' samples and holds
 the stage in between (stage/run_until), as the in-process stage does not step between

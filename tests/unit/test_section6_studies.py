@@ -18,7 +18,7 @@ import pytest
 from ballscrew_sim.params import StageParams
 from nctf_bringup.studies import StudyConfig, StudyObject, design_object
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

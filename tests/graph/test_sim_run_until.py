@@ -1,6 +1,7 @@
 """stage/run_until on a realtime simulator, in-process: refused with the reason (the
 wall clock runs a realtime stage; there is nothing to hold). The lockstep behaviour is
-tested through the graph (tests/test_faults_requests.py, tests/test_graph_tuning.py)."""
+tested through the graph (tests/faults/test_faults_requests.py,
+tests/graph/test_graph_tuning.py)."""
 
 from __future__ import annotations
 

@@ -14,7 +14,7 @@ from nctf_bringup import view
 from nctf_bringup.bag import schemas
 from rclpy.serialization import serialize_message
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 LAYOUT = REPO / "ros2_ws" / "src" / "nctf_bringup" / "config" / "foxglove" / \
     "nctf_stage_layout.json"
 

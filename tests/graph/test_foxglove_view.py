@@ -13,33 +13,17 @@ running. A recorded bag replayed into a view shows up the same way.
 
 from __future__ import annotations
 
-import re
 import subprocess
-import time
 
 import pytest
 from bag_fixtures import write_step_bag
-from foxglove_client import FoxgloveClient, typestore_for
+from foxglove_client import FoxgloveClient, typestore_for, view_url
 from graph_helpers import REPO_INSTALL, Graph
 from nctf_bringup.bag import schemas
 
 pytestmark = pytest.mark.slow
 
 LIB = REPO_INSTALL / "nctf_bringup" / "lib" / "nctf_bringup"
-
-
-def view_url(g: Graph, timeout_s: float = 30.0) -> str:
-    """The view's ws:// address, from the line its log prints once it serves (port 0:
-    the system picked a free port, so tests never collide)."""
-    key = "stage" if g.view_in_stage else "view"  # composed: the view is in the stage
-    log = next(p.log for p in g.procs if p.spec.key == key)
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        m = re.search(r"Foxglove WebSocket server on (ws://\S+)", log.read_text())
-        if m:
-            return m.group(1)
-        time.sleep(0.1)
-    raise TimeoutError(f"no server line in {log}:\n{log.read_text()[-2000:]}")
 
 
 @pytest.fixture(scope="module")

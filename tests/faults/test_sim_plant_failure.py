@@ -2,7 +2,7 @@
 the last readings, 0 A and the fault `numerical`; the simulator node stays up and serves
 its services, refuses to start anything new, and a reset with sane parameters recovers
 (found by the
-parameter fuzz of tests/test_faults_requests.py: an accepted laser noise of 1e300 m
+parameter fuzz of tests/faults/test_faults_requests.py: an accepted laser noise of 1e300 m
 overflowed the laser count a few samples after a reset and the exception killed the node).
 In-process: the node's callbacks are called directly."""
 

@@ -27,7 +27,7 @@ from nctf_bringup.bag.reader import BagReader
 from nctf_bringup.bag.writer import BagWriter
 from rosbags.rosbag2 import Reader
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 TYPES = {
     "/stage/state": "nctf_msgs/msg/StageState",
     "/stage/truth": "nctf_msgs/msg/StageTruth",
@@ -276,7 +276,7 @@ _KILLED_WRITER = textwrap.dedent("""
 @pytest.mark.parametrize("compression", ["zstd", "none"])
 def test_killed_recording_is_reported_and_every_closed_chunk_is_read(tmp_path, compression):
     folder = tmp_path / "killed"
-    paths = [str(REPO / "ros2_ws/src/nctf_bringup"), str(REPO / "tests")]
+    paths = [str(REPO / "ros2_ws/src/nctf_bringup"), str(Path(__file__).resolve().parent)]
     proc = subprocess.run([sys.executable, "-c", _KILLED_WRITER, str(folder), compression,
                            *paths], timeout=120, capture_output=True, text=True,
                           env=dict(os.environ))

@@ -17,7 +17,7 @@ from nctf_bringup.bag.reader import BagReader
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-MSG_DIR = Path(__file__).resolve().parents[1] / "ros2_ws" / "src" / "nctf_msgs" / "msg"
+MSG_DIR = Path(__file__).resolve().parents[2] / "ros2_ws" / "src" / "nctf_msgs" / "msg"
 
 
 @pytest.fixture(scope="module")

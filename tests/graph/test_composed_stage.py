@@ -4,7 +4,7 @@ what crosses DDS is what outside readers need.
 
 Lockstep is deterministic, so the arrangement must not change a single sample: the same
 open-loop run and the same NCTF step, through the tuner, on each arrangement, compared
-array for array (and both equal the in-process core: tests/test_graph_tuning.py).
+array for array (and both equal the in-process core: tests/graph/test_graph_tuning.py).
 """
 
 from __future__ import annotations
