@@ -7,9 +7,12 @@ node joins `graph.procs`, so the Graph stops it with the others, pass or fail.
 
 from __future__ import annotations
 
+import contextlib
 import re
 import threading
 import time
+from collections.abc import Iterator, Sequence
+from pathlib import Path
 
 from nctf_common.cdr import read_current_command, read_stage_state
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -28,6 +31,25 @@ def open_loop_and_design(client) -> None:
              DesignCompensators.Request(kpu_a_s_per_mm=2.4), 60)):
         res = client.call(srv, f"tuner/{name}", req, timeout_s)
         assert res.success, res.message
+
+
+@contextlib.contextmanager
+def designed_graph(run_dir: Path, nodes: Sequence[str] = ("sim", "controller", "tuner")
+                   ) -> Iterator[tuple]:
+    """(graph, client): a lockstep graph of separate processes with an NCT and
+    compensators made (open_loop_and_design). Separate processes, because the fault
+    tests read the stage's samples from a watch in the test process, which the composed
+    stage's 100-deep DDS history does not promise to a reader outside it."""
+    from graph_helpers import Graph
+    from nctf_bringup.client import GraphClient
+
+    with Graph("auto", nodes=nodes, time_mode="lockstep", run_dir=run_dir) as g:
+        client = GraphClient(g.domain)
+        try:
+            open_loop_and_design(client)
+            yield g, client
+        finally:
+            client.close()
 
 
 def controller_link_report(g) -> str:

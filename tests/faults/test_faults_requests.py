@@ -23,7 +23,7 @@ import pytest
 from fault_helpers import (
     ControllerModes,
     StateWatch,
-    open_loop_and_design,
+    designed_graph,
     open_loop_in_background,
 )
 from graph_helpers import Graph, dds_footprint, group_members
@@ -58,19 +58,11 @@ SEED = 8
 
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory):
-    # separate processes: the run_until test reads every stage/state sample from this
-    # process, which the composed stage's 100-deep DDS history does not keep for a reader
-    # outside it
-    with Graph("auto", nodes=("sim", "controller", "tuner", "recorder"),
-               time_mode="lockstep", run_dir=tmp_path_factory.mktemp("g")) as g:
-        client = GraphClient(g.domain)
-        try:
-            # an NCT and compensators (no full tuning: minutes), so that step requests get
-            # as far as their travel checks
-            open_loop_and_design(client)
-            yield g, client
-        finally:
-            client.close()
+    # the run_until test reads every stage/state sample; an NCT and compensators (no
+    # full tuning: minutes), so that step requests get as far as their travel checks
+    with designed_graph(tmp_path_factory.mktemp("g"),
+                        ("sim", "controller", "tuner", "recorder")) as graph_and_client:
+        yield graph_and_client
 
 
 def _controller_state(client) -> ControllerState:

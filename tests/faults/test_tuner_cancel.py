@@ -23,8 +23,8 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from fault_helpers import StateWatch, open_loop_and_design
-from graph_helpers import REPO, REPO_INSTALL, Graph, RosProcess
+from fault_helpers import StateWatch, designed_graph
+from graph_helpers import REPO, REPO_INSTALL, RosProcess
 from nctf_bringup.client import GraphClient
 from nctf_msgs.msg import ControllerState, Progress
 from nctf_msgs.srv import RunFullTuning, RunOpenLoop, RunStep
@@ -41,17 +41,8 @@ TAIL_SAMPLES = 1000
 
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory):
-    # separate processes: the checks read the stage's last samples from a watch in this
-    # process, which the composed stage's 100-deep DDS history does not promise to a
-    # reader outside it
-    with Graph("auto", nodes=("sim", "controller", "tuner"), time_mode="lockstep",
-               run_dir=tmp_path_factory.mktemp("g")) as g:
-        client = GraphClient(g.domain)
-        try:
-            open_loop_and_design(client)
-            yield g, client
-        finally:
-            client.close()
+    with designed_graph(tmp_path_factory.mktemp("g")) as graph_and_client:
+        yield graph_and_client
 
 
 def plain_call(domain: int, srv, name: str, request, timeout_s: float = 60.0):
