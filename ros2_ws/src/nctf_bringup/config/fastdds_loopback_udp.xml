@@ -28,7 +28,7 @@
         <!-- Announce the participant every 100 ms for its first 2 s (Fast DDS: 5 times),
              then every 3 s as usual. Processes started together (a graph coming up)
              otherwise missed one another's first announcements and waited for the 3 s
-             one: the simulator was discovered 3.9-4.0 s after its spawn, 1.2-1.5 s with
+             one: the simulator was discovered 3.9-4.0 s after its spawn, 1.2-1.6 s with
              this (docs/faults.md, "Discovery at start-up"). -->
         <discovery_config>
           <initialAnnouncements>
