@@ -26,15 +26,19 @@
       <useBuiltinTransports>false</useBuiltinTransports>
       <builtin>
         <!-- Announce the participant every 100 ms for its first 2 s (Fast DDS: 5 times),
-             then every 3 s as usual. Processes started together (a graph coming up)
-             otherwise missed one another's first announcements and waited for the 3 s
-             one: the simulator was discovered 3.9-4.0 s after its spawn, 1.2-1.6 s with
-             this (docs/faults.md, "Discovery at start-up"). -->
+             then every 0.5 s (Fast DDS: 3 s). Processes started together (a graph coming
+             up) otherwise missed one another's first announcements. And a participant
+             that joins a running graph loses the peers' replies to its first
+             announcement whenever they arrive before it listens (Fast DDS announces
+             before it registers its receivers); it then learns of each peer from that
+             peer's next periodic announcement, so this period bounds its wait
+             (docs/faults.md, "Discovery"). -->
         <discovery_config>
           <initialAnnouncements>
             <count>20</count>
             <period><sec>0</sec><nanosec>100000000</nanosec></period>
           </initialAnnouncements>
+          <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
         </discovery_config>
         <!-- a unicast locator keeps the default multicast one from being made -->
         <metatrafficUnicastLocatorList><locator/></metatrafficUnicastLocatorList>
