@@ -28,8 +28,8 @@ from pathlib import Path
 
 import rclpy
 from ballscrew_sim.plant import BallscrewPlant
-from graph import Graph
 from nctf_bringup.client import GraphClient
+from nctf_bringup.graph import Graph
 from nctf_controller import experiments as ex
 from nctf_controller.in_process_stage import InProcessStage
 from nctf_msgs.msg import TimingStats

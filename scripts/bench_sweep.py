@@ -26,15 +26,15 @@ ROOT = Path(__file__).resolve().parents[1]
 for pkg in ("ballscrew_sim", "nctf_controller", "nctf_bringup"):
     sys.path.insert(0, str(ROOT / "ros2_ws/src" / pkg))
 
-from nctf_bringup.studies import StudyConfig  # noqa: E402
 from nctf_bringup.sweeps import read_sweep_file, run_sweep, section6_sweep  # noqa: E402
 from nctf_bringup.sweeps.runner import sweep_client  # noqa: E402
+from nctf_controller.studies import StudyConfig  # noqa: E402
 
 
 def _warm() -> None:
     """On a worker: import the cores and step a plant (numba functions loaded)."""
     from ballscrew_sim.plant import BallscrewPlant
-    from nctf_bringup import studies  # noqa: F401
+    from nctf_controller import studies  # noqa: F401
 
     p = BallscrewPlant(seed=1)
     for _ in range(10):

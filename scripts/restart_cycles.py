@@ -26,8 +26,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from graph import DISCOVERY_MODES, Graph
 from nctf_bringup.client import GraphClient
+from nctf_bringup.graph import DISCOVERY_MODES, Graph
 from nctf_msgs.msg import TimingStats
 
 STATS_EVERY = 100

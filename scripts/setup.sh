@@ -100,4 +100,18 @@ else
       -DPYTHON_EXECUTABLE="$PY")
   stamp_write build "$build_key"
 fi
+
+# --- 4. the console commands on the venv's PATH -----------------------------------------
+# `graph`, `nctf`, `reproduce_paper`, `sweep` and `bag_figures` run the installed entry
+# points (what `ros2 run nctf_bringup <name>` runs) in the project's environment, from
+# any shell: each is a two-line wrapper that sources scripts/env.sh.
+for cmd in graph nctf reproduce_paper sweep bag_figures; do
+  cat > "$VENV/bin/$cmd" <<WRAPPER
+#!/usr/bin/env bash
+# written by scripts/setup.sh: ros2 run nctf_bringup $cmd, from any shell
+NCTF_VENV="$VENV" source "$REPO/scripts/env.sh" >/dev/null
+exec "\${NCTF_WS_INSTALL:-$WS/install}/nctf_bringup/lib/nctf_bringup/$cmd" "\$@"
+WRAPPER
+  chmod +x "$VENV/bin/$cmd"
+done
 say "done in $(( $(date +%s) - t_start )) s (venv: $VENV)"

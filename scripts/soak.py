@@ -31,7 +31,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
 
-from graph import Graph  # noqa: E402
+from nctf_bringup.graph import Graph  # noqa: E402
 
 PER_SAMPLE = ("/stage/state", "/stage/truth", "/stage/current_command", "/controller/state")
 

@@ -43,7 +43,7 @@ import threading
 import time
 from pathlib import Path
 
-from graph import DISCOVERY_MODES, Graph
+from nctf_bringup.graph import DISCOVERY_MODES, Graph
 
 STAGE_NODES = ("ballscrew_sim", "nctf_controller", "nctf_recorder", "nctf_tuner")
 

@@ -1,7 +1,7 @@
 """Shared helpers for tests that build the workspace or start ROS 2 processes.
 
 Hygiene that every graph test gets from here (the environment, the domain locks and the
-stopping by PID are scripts/graph.py's, shared with `graph.py up/down` and the main job):
+stopping by PID are nctf_bringup.graph's, shared with `graph up/down` and the main job):
 - `ros_env()`: the project's ROS 2 environment (scripts/env.sh) for a chosen workspace
   install, built from a clean copy of this process's environment, with its own
   ROS_DOMAIN_ID and discovery on this host only (NCTF_DISCOVERY, localhost by default).
@@ -16,28 +16,16 @@ No fixed sleeps: waiting is done on a condition with a deadline.
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import os
 import subprocess
 import sys
 from collections.abc import Mapping
 from pathlib import Path
 
+from nctf_bringup import graph  # environment, domain locks, stopping by PID
+
 REPO = Path(__file__).resolve().parents[1]
 
-
-def _load_graph():
-    """scripts/graph.py (environment, domain locks, stopping by PID), loaded once."""
-    if "nctf_graph" not in sys.modules:
-        spec = importlib.util.spec_from_file_location("nctf_graph", REPO / "scripts" / "graph.py")
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules["nctf_graph"] = mod
-        spec.loader.exec_module(mod)
-    return sys.modules["nctf_graph"]
-
-
-_graph = _load_graph()
-graph = _graph  # the module, for tests that use more of it
 WS_SRC = REPO / "ros2_ws" / "src"
 REPO_INSTALL = REPO / "ros2_ws" / "install"
 PEERS = Path(__file__).resolve().parent / "ros_peers.py"
@@ -46,14 +34,14 @@ EXECUTABLES = {
     "ballscrew_sim": ("sim_node",),
     "nctf_controller": ("controller_node", "tuner_node"),
 }
-Graph = _graph.Graph
-stop_pid = _graph.stop_pid
-group_members = _graph.group_members
+Graph = graph.Graph
+stop_pid = graph.stop_pid
+group_members = graph.group_members
 
 
 def domain_id() -> contextlib.AbstractContextManager[int]:
     """Hold a ROS_DOMAIN_ID no other process using this helper holds at the same time."""
-    return _graph.hold_domain()
+    return graph.hold_domain()
 
 
 @contextlib.contextmanager
@@ -99,7 +87,7 @@ def ros_env(
     extra: Mapping[str, str] | None = None,
 ) -> dict[str, str]:
     """The environment scripts/env.sh gives, overlaying `install` (None: no workspace)."""
-    return _graph.ros_env(install, domain, ros_home=ros_home, extra=extra)
+    return graph.ros_env(install, domain, ros_home=ros_home, extra=extra)
 
 
 def dds_footprint(pids: list[int]) -> tuple[set[str], list[str]]:

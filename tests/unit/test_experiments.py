@@ -64,7 +64,7 @@ def test_a_stability_search_refuses_bounds_it_cannot_bracket(start, top):
 
 def test_a_warm_up_that_would_leave_the_travel_is_refused_before_it_runs():
     stage = OscillatingStage()
-    setup = ControlSetup("nctf", {"nct": NCT, "kp": 1.0, "ki": 0.0})
+    setup = ControlSetup.nctf(NCT, kp=1.0, ki=0.0)
     with pytest.raises(ValueError, match=r"sweep \[-0.01, 0.03\] m leaves the travel"):
         ex.warm_up_run(stage, setup, amplitude_m=20e-3, centre_m=10e-3)
     assert stage.runs == 0

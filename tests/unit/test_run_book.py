@@ -10,7 +10,7 @@ from nctf_controller.stage import ControlSetup
 
 
 def spec(run_id: str, n: int = 3, current_a: float = 0.5) -> RunSpec:
-    setup = ControlSetup("open_loop", {"current_a": current_a, "duration_s": 1.0})
+    setup = ControlSetup.open_loop(current_a, duration_s=1.0)
     return RunSpec(run_id, setup, [0], [5e-3], n, request=(run_id, n, current_a)).validate()
 
 

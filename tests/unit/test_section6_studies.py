@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 from ballscrew_sim.params import StageParams
-from nctf_bringup.studies import StudyConfig, StudyObject, design_object
+from nctf_controller.studies import StudyConfig, StudyObject, design_object
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -1,17 +1,13 @@
-"""scripts/shm_clean.py: Fast DDS shared-memory files left by dead processes are removed,
-files a live process holds are not (a clean SHM start for each graph and test run)."""
+"""nctf_bringup.graph.shm (scripts/shm_clean.py): Fast DDS shared-memory files left by
+dead processes are removed, files a live process holds are not (a clean SHM start for
+each graph and test run)."""
 
 from __future__ import annotations
 
 import fcntl
-import importlib.util
 import os
 
-from graph_helpers import REPO
-
-_spec = importlib.util.spec_from_file_location("shm_clean", REPO / "scripts" / "shm_clean.py")
-shm_clean = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(shm_clean)
+from nctf_bringup.graph import shm as shm_clean
 
 
 def _touch(d, *names: str) -> None:

@@ -20,7 +20,6 @@ from pathlib import Path
 
 import pytest
 import yaml
-from nctf_bringup.studies import StudyConfig, StudyObject, design_object
 from nctf_bringup.sweeps import (
     antiwindup_sweep,
     grid_sweep,
@@ -29,6 +28,7 @@ from nctf_bringup.sweeps import (
     section6_sweep,
     sweep_client,
 )
+from nctf_controller.studies import StudyConfig, StudyObject, design_object
 
 ROOT = Path(__file__).resolve().parents[2]
 SRC = [str(ROOT / "ros2_ws/src" / p) for p in ("ballscrew_sim", "nctf_controller",

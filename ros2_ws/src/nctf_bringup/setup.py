@@ -1,4 +1,5 @@
-"""ament_python package of the recorder, replay and bag core; colcon builds it."""
+"""ament_python package of the graph bring-up, the CLI, the recorder, replay, bag core,
+sweeps and the paper reproduction; colcon builds it."""
 
 from glob import glob
 
@@ -29,6 +30,11 @@ setup(
             "replay_node = nctf_bringup.replay_node:main",
             "stage_container = nctf_bringup.stage_container:main",
             "foxglove_view = nctf_bringup.foxglove_view_node:main",
+            "graph = nctf_bringup.graph.cli:main",
+            "nctf = nctf_bringup.cli:main",
+            "reproduce_paper = nctf_bringup.reproduction:main",
+            "sweep = nctf_bringup.sweeps.cli:main",
+            "bag_figures = nctf_bringup.bag_figures:main",
         ],
     },
 )

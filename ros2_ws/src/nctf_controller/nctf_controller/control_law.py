@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import Any
 
 from .compensator import NctfCompensator
@@ -19,6 +20,7 @@ from .velocity import BackwardDifference
 __all__ = [
     "IDLE",
     "MODES",
+    "Mode",
     "NCTF",
     "OPEN_LOOP",
     "PID",
@@ -27,12 +29,24 @@ __all__ = [
     "ControllerState",
 ]
 
-IDLE = "idle"
-OPEN_LOOP = "open_loop"
-P_NCTF = "p_nctf"
-NCTF = "nctf"
-PID = "pid"
-MODES = (IDLE, OPEN_LOOP, P_NCTF, NCTF, PID)
+class Mode(StrEnum):
+    """The controller's modes: the `mode` of controller/set_mode, controller/start_run and
+    controller/state (a str, so the names on the wire compare equal)."""
+
+    IDLE = "idle"
+    """0 A, nothing integrates."""
+    OPEN_LOOP = "open_loop"
+    """A constant current for a duration, then 0 A (the open-loop experiment)."""
+    P_NCTF = "p_nctf"
+    """NCTF with KI = 0 (the ultimate-gain search)."""
+    NCTF = "nctf"
+    """PI NCTF, with the Eq. (6) antiwindup when asked."""
+    PID = "pid"
+    """A control_toolbox-style PID on the position error (comparison only)."""
+
+
+IDLE, OPEN_LOOP, P_NCTF, NCTF, PID = Mode
+MODES = tuple(m.value for m in Mode)
 
 
 @dataclass(slots=True)
@@ -118,7 +132,7 @@ class ControllerCore:
 
     def configure(
         self,
-        mode: str,
+        mode: Mode | str,
         *,
         nct: Nct | None = None,
         kp: float = 0.0,
@@ -137,6 +151,7 @@ class ControllerCore:
         """
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; valid: {', '.join(MODES)}")
+        mode = Mode(mode)
         kp = _finite("kp", kp, nonnegative=True)
         ki = _finite("ki", ki, nonnegative=True)
         current_a = _finite("current_a", current_a)

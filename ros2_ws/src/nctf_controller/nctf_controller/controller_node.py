@@ -125,7 +125,7 @@ class ControllerNode(Node):
 
         self.core = ControllerCore(SAMPLE_PERIOD_S, float(self.cfg["u_max_a"]))
         self.nct: Nct | None = None
-        self.setup = ControlSetup(IDLE)
+        self.setup = ControlSetup.idle()
         self.reference_m: float | None = None
         self.last_k = -1
         self.last_cmd = 0.0
@@ -264,7 +264,7 @@ class ControllerNode(Node):
         if fault:
             self.get_logger().error(f"run {run.spec.run_id}: {fault}")
         self.reference_m = run.spec.reference_m[-1]
-        self._apply(self._restore or ControlSetup(IDLE))
+        self._apply(self._restore or ControlSetup.idle())
 
     def _fail_armed(self, why: str) -> None:
         """End the armed run unstarted: its start index was on the timeline of a

@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy.signal import savgol_filter
 
+from .control_law import Mode
 from .design import Compensator, pi_gains
 from .metrics import StaircaseResult, StepMetrics, staircase_resolution, step_metrics
 from .nct import Nct, NctBuild, build_nct
@@ -95,7 +96,7 @@ def open_loop_experiment(
         raise ValueError("record_s must be longer than duration_s to see the deceleration")
     stage.move_to_rest(start_m)
     x0 = stage.position_m()
-    setup = ControlSetup("open_loop", {"current_a": current_a, "duration_s": duration_s})
+    setup = ControlSetup.open_loop(current_a, duration_s)
     rec = stage.run(setup, np.full(n, x0))
     if rec.fault:
         raise RuntimeError(f"open-loop run ended in a stage fault: {rec.fault}")
@@ -207,7 +208,7 @@ def ultimate_gain_search(
     last_bad: list[RunRecord] = []
 
     def unstable(kp: float) -> bool:
-        rec = _step_trial(stage, ControlSetup("p_nctf", {"nct": nct, "kp": kp}), start_m,
+        rec = _step_trial(stage, ControlSetup.p_nctf(nct, kp), start_m,
                           step_m, duration_s)
         verdict = detect_sustained_oscillation(rec.error_m, stage.sample_period_s,
                                                min_amplitude_m=min_amplitude_m)
@@ -215,7 +216,7 @@ def ultimate_gain_search(
             verdict = OscillationVerdict(True, verdict.amplitude_m, verdict.growth, rec.fault)
         trials.append(GainTrial(kp, verdict))
         stage.observe("ultimate_gain_trial", {"kp_a_s_per_m": kp, "step_m": step_m,
-                                              "mode": "p_nctf"}, rec, asdict(verdict))
+                                              "mode": str(Mode.P_NCTF)}, rec, asdict(verdict))
         if verdict.sustained:
             last_bad[:] = [rec]
         progress(f"KP {kp / 1e3:.3f} A s/mm: {verdict.reason}", min(0.9, len(trials) / 14))
@@ -266,7 +267,7 @@ def stability_limit_search(
 
     def unstable(zeta: float) -> bool:
         kp, ki = pi_gains(zeta, omega_n, alpha, K)
-        setup = ControlSetup("nctf", {"nct": nct, "kp": kp, "ki": ki, "antiwindup": True})
+        setup = ControlSetup.nctf(nct, kp, ki)
         rec = _step_trial(stage, setup, start_m, step_m, duration_s)
         verdict = detect_sustained_oscillation(rec.error_m, T, min_amplitude_m=min_amplitude_m)
         stage.observe("stability_trial", {"zeta": zeta, "omega_n_T": omega_n_T,
@@ -328,9 +329,7 @@ class StepResult:
 
 
 def nctf_setup(comp: Compensator, nct: Nct, antiwindup: bool = True) -> ControlSetup:
-    return ControlSetup(
-        "nctf", {"nct": nct, "kp": comp.kp, "ki": comp.ki, "antiwindup": antiwindup}
-    )
+    return ControlSetup.nctf(nct, comp.kp, comp.ki, antiwindup)
 
 
 def step_test(
@@ -359,7 +358,7 @@ def step_test(
 
 def _setup_params(setup: ControlSetup) -> dict:
     o = setup.options
-    return {"mode": setup.mode, "kp_a_s_per_m": float(o.get("kp", 0.0)),
+    return {"mode": str(setup.mode), "kp_a_s_per_m": float(o.get("kp", 0.0)),
             "ki_a_per_m": float(o.get("ki", 0.0)), "antiwindup": bool(o.get("antiwindup", True))}
 
 

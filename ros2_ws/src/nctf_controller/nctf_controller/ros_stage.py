@@ -169,7 +169,7 @@ class RosStage:
         nct = o.get("nct")
         run_id = f"{self.node.get_name()}-{os.getpid()}-{next(self._ids)}"  # unique per process
         req = StartRun.Request(
-            run_id=run_id, mode=setup.mode, kp_a_s_per_m=float(o.get("kp", 0.0)),
+            run_id=run_id, mode=str(setup.mode), kp_a_s_per_m=float(o.get("kp", 0.0)),
             ki_a_per_m=float(o.get("ki", 0.0)), antiwindup=bool(o.get("antiwindup", True)),
             current_a=float(o.get("current_a", 0.0)),
             current_duration_s=float(min(o.get("duration_s", 0.0), 1e9)),
@@ -249,7 +249,7 @@ class RosStage:
             self._next_index = self._stop_soon()
         n = round(REST_CHECK_S / SAMPLE_PERIOD_S)
         for _ in range(REST_CHECKS):
-            rec = self._run(ControlSetup("idle"), np.full(n, 0.0), cancellable=False)
+            rec = self._run(ControlSetup.idle(), np.full(n, 0.0), cancellable=False)
             moved = float(np.ptp(rec.laser_m[-n // 10:]))
             if rec.current_a[-1] == 0.0 and moved <= REST_TOLERANCE_M:
                 return rec

@@ -16,13 +16,42 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from .control_law import MODES, Mode
+from .nct import Nct
+
 
 @dataclass(frozen=True)
 class ControlSetup:
-    """A controller configuration: the keyword arguments of ControllerCore.configure."""
+    """A controller configuration: a mode and the keyword arguments of
+    ControllerCore.configure for it. Build it with the constructors below (each names
+    what its mode takes); the mode is checked here, the values by configure."""
 
-    mode: str
+    mode: Mode
     options: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"unknown mode {self.mode!r}; valid: {', '.join(MODES)}")
+        object.__setattr__(self, "mode", Mode(self.mode))
+
+    @classmethod
+    def idle(cls) -> ControlSetup:
+        return cls(Mode.IDLE)
+
+    @classmethod
+    def open_loop(cls, current_a: float, duration_s: float = math.inf) -> ControlSetup:
+        """current_a (A) for duration_s (s), then 0 A."""
+        return cls(Mode.OPEN_LOOP, {"current_a": current_a, "duration_s": duration_s})
+
+    @classmethod
+    def p_nctf(cls, nct: Nct, kp: float) -> ControlSetup:
+        """Proportional NCTF: kp in A s/m."""
+        return cls(Mode.P_NCTF, {"nct": nct, "kp": kp})
+
+    @classmethod
+    def nctf(cls, nct: Nct, kp: float, ki: float, antiwindup: bool = True) -> ControlSetup:
+        """PI NCTF: kp in A s/m, ki in A/m, the Eq. (6) antiwindup if asked."""
+        return cls(Mode.NCTF, {"nct": nct, "kp": kp, "ki": ki, "antiwindup": antiwindup})
 
     def kwargs(self) -> dict[str, Any]:
         return {"mode": self.mode, **self.options}

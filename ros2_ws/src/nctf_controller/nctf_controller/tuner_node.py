@@ -49,6 +49,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from . import experiments as ex
+from .control_law import Mode
 from .design import (
     COMPENSATORS_OMEGA_N_T,
     MARGIN_OF_SAFETY,
@@ -299,7 +300,7 @@ class TunerNode(Node):
     def _make_safe(self) -> None:
         """After a failure leave the stage idle (0 A), like a drive after an abort."""
         try:
-            self.stage._call(self._set_mode, SetControllerMode.Request(mode="idle"))
+            self.stage._call(self._set_mode, SetControllerMode.Request(mode=Mode.IDLE.value))
         except StageError as exc:
             self.get_logger().error(f"could not set the controller idle: {exc}")
 
@@ -332,7 +333,7 @@ class TunerNode(Node):
             error_m=nct.e_knots[1:].tolist(), error_rate_m_s=nct.rate_knots[1:].tolist(),
             alpha_per_s=float(nct.alpha)))
         self.stage._call(self._set_mode, SetControllerMode.Request(
-            mode="nctf", set_gains=True, kp_a_s_per_m=comp.kp, ki_a_per_m=comp.ki,
+            mode=Mode.NCTF.value, set_gains=True, kp_a_s_per_m=comp.kp, ki_a_per_m=comp.ki,
             antiwindup=True))
 
     # -- experiments ------------------------------------------------------------------

@@ -4,7 +4,8 @@
 on an embedded LocalCluster or an existing scheduler, storing every result as it comes
 (``store``: one resumable YAML-stream file per sweep), ``maps`` turns the results into
 the studies' summaries and figures. ``cli`` is the shared command line of
-scripts/sweep.py, scripts/section6_studies.py and scripts/fig13_study.py.
+`sweep` (nctf_bringup.sweeps.cli; scripts/sweep.py, scripts/section6_studies.py) and
+scripts/fig13_study.py.
 """
 
 from .maps import study_results

@@ -1,9 +1,11 @@
-"""The sweep runner's command line: run a sweep, print its summary, draw its figures.
+"""`sweep`: the sweep runner's command line: run a sweep, print its summary, draw its
+figures. Also `ros2 run nctf_bringup sweep`, `python -m nctf_bringup.sweeps.cli` and
+`python scripts/sweep.py`.
 
-    sweep.py section6 [--quick]      the paper's Section 6 (Cases 1-3, Fig. 19)
-    sweep.py fig9                    Fig. 9 stability limits of the Table 1 stage
-    sweep.py fig13 [--grid]          Fig. 13 one-change cases, or the 6 x 6 grid
-    sweep.py grid FILE.yaml          a user grid (docs/sweeps.md)
+    sweep section6 [--quick]         the paper's Section 6 (Cases 1-3, Fig. 19)
+    sweep fig9                       Fig. 9 stability limits of the Table 1 stage
+    sweep fig13 [--grid]             Fig. 13 one-change cases, or the 6 x 6 grid
+    sweep grid FILE.yaml             a user grid (docs/sweeps.md)
 
 Common options: ``--out DIR`` (results file ``DIR/<sweep>.sweep.yaml`` and the
 figures; default ``sweep_results/``), ``--workers N`` (embedded LocalCluster, default
@@ -23,8 +25,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from nctf_controller.studies import StudyConfig, format_summary, results_to_dict, summary_rows
 
-from ..studies import StudyConfig, format_summary, results_to_dict, summary_rows
 from .maps import (
     margins_by_object,
     plot_antiwindup,
@@ -53,7 +55,7 @@ def build_sweep(args: argparse.Namespace) -> Sweep:
     if args.what == "fig13":
         return antiwindup_sweep(grid=args.grid, seed=args.seed)
     if args.file is None:
-        raise SystemExit("sweep.py grid needs a YAML file")
+        raise SystemExit("sweep grid needs a YAML file")
     spec = yaml.safe_load(Path(args.file).read_text())
     if not isinstance(spec, dict):
         raise SystemExit(f"{args.file}: expected a YAML mapping")
@@ -154,7 +156,7 @@ def report_antiwindup(sweep: Sweep, out: SweepOutcome, folder: Path) -> list[Pat
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(description=__doc__,
+    ap = argparse.ArgumentParser(prog="sweep", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("what", choices=("section6", "fig9", "fig13", "grid"))
     ap.add_argument("file", nargs="?", help="the grid's YAML file (grid only)")
@@ -222,3 +224,7 @@ def load_outcome(path: Path) -> dict[str, Any]:
 
     _, records = read_sweep_file(path)
     return {r["key"]: decode(r["kind"], r["result"]) for r in records if r["status"] == "ok"}
+
+
+if __name__ == "__main__":
+    sys.exit(main())

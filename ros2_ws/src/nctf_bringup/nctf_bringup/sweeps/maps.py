@@ -23,8 +23,7 @@ from typing import Any
 import numpy as np
 from ballscrew_sim.params import StageParams
 from nctf_controller.design import zeta_prac
-
-from ..studies import (
+from nctf_controller.studies import (
     PAPER_MEAN_GAP,
     Fig19Result,
     ObjectResult,
@@ -32,6 +31,7 @@ from ..studies import (
     StudyResults,
     mean_gap,
 )
+
 from .tasks import AntiwindupPoint, Sweep
 
 __all__ = ["margins_by_object", "plot_antiwindup", "plot_gaps", "plot_map", "plot_margins",

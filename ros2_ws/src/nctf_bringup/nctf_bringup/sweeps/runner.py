@@ -30,7 +30,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..studies import LimitPoint, MarginResponse, ObjectDesign, StudyObject
+from nctf_controller.studies import LimitPoint, MarginResponse, ObjectDesign, StudyObject
+
 from .store import SweepFile
 from .tasks import AntiwindupPoint, Sweep, Task, plain, unplain
 

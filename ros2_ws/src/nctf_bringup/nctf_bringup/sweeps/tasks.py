@@ -31,11 +31,10 @@ from typing import Any
 
 from ballscrew_sim.params import StageParams, flat_params, from_flat
 from ballscrew_sim.plant import BallscrewPlant
+from nctf_controller import studies
 from nctf_controller.in_process_stage import InProcessStage
 from nctf_controller.procedure import ProcedureConfig, run_procedure
-
-from .. import studies
-from ..studies import StudyConfig, StudyObject
+from nctf_controller.studies import StudyConfig, StudyObject
 
 FORMAT = "nctf-sweep/1"
 """Version of the task digests and of the results file; bump when a task's meaning changes."""

@@ -30,7 +30,7 @@ depend on the order in which the worker processes run the tasks.
 SI units inside (m, s, A, A s/m, A/m); the paper's mm-based units only in the summary
 text. Everything here is a pure function of its arguments returning dataclasses: the
 tasks that ``nctf_bringup.sweeps`` runs on Dask workers (docs/sweeps.md); the CLI
-(scripts/section6_studies.py) prints, plots and writes their results.
+(`sweep section6`) prints, plots and writes their results.
 """
 
 from __future__ import annotations
@@ -44,6 +44,7 @@ import numpy as np
 from ballscrew_sim.linear_object import LinearObjectPlant
 from ballscrew_sim.params import SECTION6_TFMAX_NM, StageParams, friction_condition, from_flat
 from ballscrew_sim.plant import BallscrewPlant
+
 from nctf_controller import experiments as ex
 from nctf_controller.design import linear_kpu, linear_zeta_limit, macro_model, pi_gains, zeta_prac
 from nctf_controller.in_process_stage import InProcessStage
@@ -276,8 +277,7 @@ def _open_loop(stage: InProcessStage, spec: OpenLoopSpec,
     T = stage.sample_period_s
     stage.move_to_rest(start_m)
     x0 = stage.position_m()
-    setup = ControlSetup("open_loop", {"current_a": spec.current_a,
-                                       "duration_s": spec.duration_s})
+    setup = ControlSetup.open_loop(spec.current_a, spec.duration_s)
     rec = stage.run(setup, np.full(samples(spec.record_s, T), x0))
     if rec.fault:
         raise RuntimeError(f"open-loop run ended in a stage fault: {rec.fault}")
@@ -572,8 +572,7 @@ def margin_response(design: ObjectDesign, margin: float, cfg: StudyConfig) -> Ma
     omega_n = cfg.fig19_omega_n_T / T
     zeta = (1.0 - margin) * zeta_prac(omega_n, design.kpu, design.alpha, design.K)
     kp, ki = pi_gains(zeta, omega_n, design.alpha, design.K)
-    setup = ControlSetup("nctf", {"nct": Nct.from_dict(design.nct), "kp": kp, "ki": ki,
-                                  "antiwindup": True})
+    setup = ControlSetup.nctf(Nct.from_dict(design.nct), kp, ki)
     r = ex.step_test(stage, setup, cfg.step_m, cfg.fig19_duration_s, start_m=cfg.start_m,
                      band_m=cfg.band_m)
     m = r.metrics
