@@ -14,4 +14,5 @@ for pkg in ("nctf_bringup", "nctf_controller"):
 
 from nctf_bringup.bag_figures import main  # noqa: E402
 
-sys.exit(main())
+if __name__ == "__main__":
+    sys.exit(main())

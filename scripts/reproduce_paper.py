@@ -8,4 +8,5 @@ import sys
 
 from nctf_bringup.reproduction import main
 
-sys.exit(main())
+if __name__ == "__main__":
+    sys.exit(main())

@@ -14,4 +14,5 @@ for pkg in ("ballscrew_sim", "nctf_controller", "nctf_bringup"):
 
 from nctf_bringup.sweeps.cli import main  # noqa: E402
 
-sys.exit(main(["section6", *sys.argv[1:]]))
+if __name__ == "__main__":
+    sys.exit(main(["section6", *sys.argv[1:]]))

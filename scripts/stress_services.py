@@ -43,7 +43,7 @@ import threading
 import time
 from pathlib import Path
 
-from nctf_bringup.graph import DISCOVERY_MODES, Graph
+from nctf_bringup.graph import DISCOVERY_MODES, Graph, env_python
 
 STAGE_NODES = ("ballscrew_sim", "nctf_controller", "nctf_recorder", "nctf_tuner")
 
@@ -156,7 +156,7 @@ class Tally:
 
 def spawn(graph: Graph, role: str, calls: int, seed: int, bag: str, timeout_s: float,
           only: list[str] | None = None, default_qos: bool = False) -> subprocess.Popen:
-    cmd = [graph.env_python(), str(Path(__file__).resolve()), "_worker", "--role", role,
+    cmd = [env_python(), str(Path(__file__).resolve()), "_worker", "--role", role,
            "--calls", str(calls), "--seed", str(seed), "--bag", bag,
            "--call-timeout-s", str(timeout_s)] + (["--default-qos"] if default_qos else [])
     if only:
