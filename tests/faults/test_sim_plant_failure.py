@@ -43,13 +43,13 @@ def _advance(node: SimNode) -> None:
 def test_a_failing_plant_trips_the_drive_with_an_error_and_a_reset_recovers(sim):
     # a plant the parameter checks would refuse, put in place as extreme values that got
     # past them would
-    sim.plant = BallscrewPlant(dataclasses.replace(StageParams(), laser_noise_std_m=1e300))
+    sim.core.plant = BallscrewPlant(dataclasses.replace(StageParams(), laser_noise_std_m=1e300))
     k0 = sim.k
     for _ in range(100):  # 83% of draws overflow the count: a failure within a few samples
         _advance(sim)  # must not raise
-        if sim._failed:
+        if sim.core.failed:
             break
-    assert "the plant failed at sample" in sim._failed and "stage/reset" in sim._failed
+    assert "the plant failed at sample" in sim.core.failed and "stage/reset" in sim.core.failed
     k_failed = sim.k
     assert k_failed - k0 < 100
     # as a tripped drive: the samples go on, with the last readings, 0 A and the fault
@@ -74,7 +74,7 @@ def test_a_failing_plant_trips_the_drive_with_an_error_and_a_reset_recovers(sim)
     assert sim.set_parameters([Parameter("laser_noise_std_m", value=0.7e-9)])[0].successful
     res = sim._on_reset(ResetStage.Request(position_m=10e-3), ResetStage.Response())
     assert res.success, res.message
-    assert not sim._failed
+    assert not sim.core.failed
     k = sim.k
     for _ in range(5):
         _advance(sim)
@@ -101,7 +101,7 @@ def test_a_run_under_way_when_the_plant_fails_ends_with_the_fault_not_a_stall():
             sim._publish_sample()
             for step in range(4 * n):
                 if step == 100:  # part-way: a plant whose laser count overflows
-                    sim.plant = BallscrewPlant(dataclasses.replace(
+                    sim.core.plant = BallscrewPlant(dataclasses.replace(
                         StageParams(), laser_noise_std_m=1e300))
                 assert to_ctrl, f"the stage published nothing after sample {sim.k}"
                 ctrl._on_state(to_ctrl.pop(0))
@@ -109,7 +109,7 @@ def test_a_run_under_way_when_the_plant_fails_ends_with_the_fault_not_a_stall():
                 res = ctrl._on_get_run(GetRun.Request(run_id="r"), GetRun.Response())
                 if res.done:
                     break
-            assert sim._failed, "the plant did not fail: the test proves nothing"
+            assert sim.core.failed, "the plant did not fail: the test proves nothing"
             assert res.done and res.samples_done == n, (res.done, res.samples_done)
             assert res.fault == FAULT_NUMERICAL
             # a new run is refused by the stage with the reason

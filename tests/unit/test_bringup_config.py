@@ -22,7 +22,7 @@ SRC = REPO / "ros2_ws" / "src"
 CONFIG = SRC / "nctf_bringup" / "config"
 
 
-QOS_MODULE = SRC / "nctf_common" / "nctf_common" / "qos.py"
+STREAMS_MODULE = SRC / "nctf_common" / "nctf_common" / "streams.py"
 
 
 def _assignments(module: Path) -> dict[str, ast.expr]:
@@ -37,12 +37,12 @@ def _assignments(module: Path) -> dict[str, ast.expr]:
 
 def declared_defaults(module: Path, table: str) -> dict[str, object]:
     """Name -> default of a node's parameter table `{name: (default, description, ...)}`.
-    A default may be a literal or a constant of nctf_common.qos (STREAM_DEPTH)."""
-    shared = _assignments(QOS_MODULE)
+    A default may be a literal or a constant of nctf_common.streams (STREAM_DEPTH)."""
+    shared = _assignments(STREAMS_MODULE)
 
     def value(expr: ast.expr) -> object:
         if isinstance(expr, ast.Name):
-            assert expr.id in shared, f"{module.name}: default {expr.id} not in qos.py"
+            assert expr.id in shared, f"{module.name}: default {expr.id} not in streams.py"
             return ast.literal_eval(shared[expr.id])
         return ast.literal_eval(expr)
 
@@ -82,7 +82,7 @@ def assert_same(file_values: dict, declared: dict) -> None:
 
 
 def test_stage_yaml_is_table1_and_every_simulator_default():
-    declared = {**declared_defaults(SRC / "ballscrew_sim" / "ballscrew_sim" / "sim_node.py",
+    declared = {**declared_defaults(SRC / "ballscrew_sim" / "ballscrew_sim" / "node_params.py",
                                     "NODE_PARAMS"),
                 **flat_params(StageParams())}
     values = yaml_params("stage_table1.yaml", "ballscrew_sim")
@@ -94,7 +94,7 @@ def test_stage_yaml_is_table1_and_every_simulator_default():
 
 
 @pytest.mark.parametrize(("file", "node", "module"), [
-    ("controller.yaml", "nctf_controller", "controller_node.py"),
+    ("controller.yaml", "nctf_controller", "controller_params.py"),
     ("tuner.yaml", "nctf_tuner", "tuner_node.py"),
 ])
 def test_controller_and_tuner_yaml_are_their_node_defaults(file, node, module):

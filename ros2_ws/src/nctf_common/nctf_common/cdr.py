@@ -15,9 +15,6 @@ from __future__ import annotations
 import math
 import struct
 
-from nctf_msgs.msg import CurrentCommand, StageState
-from rclpy.serialization import deserialize_message
-
 _ENCAP = b"\x00\x01\x00\x00"
 _HEAD = struct.Struct("<4siII")                  # encapsulation, stamp, frame_id length
 _STATE = struct.Struct("<4siIIB3xQI4xdqd??2xI")  # header with "" ... fault length
@@ -62,7 +59,10 @@ def stage_state(sec: int, nsec: int, k: int, pos: float, enc: int, cur: float, s
 def read_stage_state(data: bytes) -> tuple:
     """(sec, nsec, sample_index, position_m, current_a, saturated, fault, reset_count) of
     a StageState in CDR bytes."""
-    if not _little_endian(data):  # the slow, general way
+    if not _little_endian(data):  # the slow, general way (rclpy's)
+        from nctf_msgs.msg import StageState
+        from rclpy.serialization import deserialize_message
+
         m = deserialize_message(data, StageState)
         return (m.header.stamp.sec, m.header.stamp.nanosec, m.sample_index, m.position_m,
                 m.current_a, m.amplifier_saturated, m.fault, m.reset_count)
@@ -88,7 +88,10 @@ def current_command(sec: int, nsec: int, k: int, current_a: float) -> bytes:
 
 def read_current_command(data: bytes) -> tuple[int, float]:
     """(sample_index, current_a) of a CurrentCommand in CDR bytes."""
-    if not _little_endian(data):
+    if not _little_endian(data):  # the slow, general way (rclpy's)
+        from nctf_msgs.msg import CurrentCommand
+        from rclpy.serialization import deserialize_message
+
         m = deserialize_message(data, CurrentCommand)
         return int(m.sample_index), m.current_a
     return _CMD_BODY.unpack_from(data, _body(data))

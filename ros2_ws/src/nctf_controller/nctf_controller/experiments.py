@@ -404,12 +404,18 @@ def staircase_test(
     return StaircaseRun(rec, step_m, step_times, levels, res)
 
 
+WARM_UP_AMPLITUDE_M = 20e-3
+WARM_UP_FREQUENCY_HZ = 0.6
+WARM_UP_DURATION_S = 40.0
+"""The warm-up run of Fig. 16b: 20 mm at 0.6 Hz for 40 s (paper, Section 5.4)."""
+
+
 def warm_up_run(
     stage: Stage,
     setup: ControlSetup,
-    amplitude_m: float = 20e-3,
-    frequency_hz: float = 0.6,
-    duration_s: float = 40.0,
+    amplitude_m: float = WARM_UP_AMPLITUDE_M,
+    frequency_hz: float = WARM_UP_FREQUENCY_HZ,
+    duration_s: float = WARM_UP_DURATION_S,
     centre_m: float = 27.5e-3,
     progress: Progress = _quiet,
     travel_m: tuple[float, float] = (0.0, 55e-3),

@@ -45,7 +45,7 @@ class ProcedureConfig:
     staircase_step_m: float = 5e-9
     staircase_steps: int = 6
     staircase_dwell_s: float = 0.2
-    warm_up_duration_s: float = 40.0
+    warm_up_duration_s: float = ex.WARM_UP_DURATION_S
     start_m: float = 5e-3
     band_m: float = 10e-9
     stability_check: bool = True

@@ -16,11 +16,10 @@ is free for the next call.
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -49,17 +48,16 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from . import experiments as ex
+from . import tuner_requests as rq
 from .control_law import Mode
 from .design import (
-    COMPENSATORS_OMEGA_N_T,
-    MARGIN_OF_SAFETY,
     Compensator,
     design_compensators,
     zeta_prac,
 )
 from .nct import Nct
 from .paper_table import paper_table, summarise
-from .procedure import ProcedureConfig, run_procedure, step_duration_s
+from .procedure import run_procedure
 from .ros_stage import CancelledError, RosStage, StageError, to_yaml
 from .stage import ControlSetup, RunRecord
 
@@ -78,35 +76,6 @@ PARAMS = {
 CANCEL_WAIT_S = 60.0
 """How long tuner/cancel waits for the experiment to stop (the controller set idle, the
 table seen at rest: seconds) before it answers that it is still stopping."""
-
-
-def _finite(name: str, v: float, lo: float = -math.inf, hi: float = math.inf) -> float:
-    v = float(v)
-    if not math.isfinite(v) or not lo <= v <= hi:
-        raise ValueError(f"{name} = {v!r} must be a finite number in [{lo}, {hi}]")
-    return v
-
-
-def _or_default(v: float, default: float) -> float:
-    return default if v == 0.0 else v
-
-
-def _trial_args(req) -> tuple[float, float, float]:
-    """The gain trials' step (m), duration (s) and oscillation threshold (m) of a
-    find_ultimate_gain or check_stability_limit request, 0 meaning the default."""
-    return (_finite("step_m", _or_default(req.step_m, ex.GAIN_TRIAL_STEP_M), 1e-9, 1e-3),
-            _finite("trial_duration_s",
-                    _or_default(req.trial_duration_s, ex.GAIN_TRIAL_DURATION_S), 0.25, 10.0),
-            _finite("oscillation_threshold_m",
-                    _or_default(req.oscillation_threshold_m, ex.OSCILLATION_THRESHOLD_M),
-                    1e-9, 1e-3))
-
-
-def _alpha_and_k(req, ol: ex.OpenLoopResult | None) -> tuple[float, float]:
-    """alpha (1/s) and K (m/(A s)) as the request gives them, 0 meaning the open-loop
-    run's (`ol` may be None only when the request gives both)."""
-    return (_finite("alpha_per_s", _or_default(req.alpha_per_s, ol and ol.alpha), 1.0, 1e5),
-            _finite("k_m_per_a_s", _or_default(req.k_m_per_a_s, ol and ol.K), 1e-6, 10.0))
 
 
 class TunerNode(Node):
@@ -321,12 +290,10 @@ class TunerNode(Node):
         raise ValueError(f"unknown compensator {name!r}; have "
                          f"{', '.join(c.name for c in self.compensators)}")
 
-    def _start_m(self) -> float:
-        return float(self.get_parameter("start_position_m").value)
-
-    def _in_travel(self, name: str, x: float) -> float:
-        return _finite(name, x, float(self.get_parameter("travel_min_m").value),
-                       float(self.get_parameter("travel_max_m").value))
+    def _travel(self) -> rq.Travel:
+        g = self.get_parameter
+        return rq.Travel(float(g("travel_min_m").value), float(g("travel_max_m").value),
+                         float(g("start_position_m").value))
 
     def _apply_compensator(self, comp: Compensator, nct: Nct) -> None:
         self.stage._call(self._load_nct, LoadNct.Request(
@@ -338,10 +305,9 @@ class TunerNode(Node):
 
     # -- experiments ------------------------------------------------------------------
     def run_open_loop(self, req: RunOpenLoop.Request, res: RunOpenLoop.Response) -> dict:
-        ur = _finite("current_a", _or_default(req.current_a, 6.0), -6.0, 6.0)
-        tr = _finite("duration_s", _or_default(req.duration_s, 0.2), 1e-3, 5.0)
-        rec_s = _finite("record_s", _or_default(req.record_s, 1.5), tr, 30.0)
-        ol = ex.open_loop_experiment(self.stage, ur, tr, rec_s, start_m=self._start_m())
+        a = rq.OpenLoopArgs.of(req)
+        ol = ex.open_loop_experiment(self.stage, a.current_a, a.duration_s, a.record_s,
+                                     start_m=self._travel().start_m)
         self.open_loop = ol
         if req.load_nct:
             n = ol.nct
@@ -357,24 +323,18 @@ class TunerNode(Node):
         res.nct_error_rate_m_s = ol.nct.rate_knots.tolist()
         res.message = f"alpha {ol.alpha:.1f} 1/s, K {ol.K * 1e3:.2f} mm/(A s)"
         return {"alpha_per_s": ol.alpha, "k_m_per_a_s": ol.K, "xf_m": ol.build.xf,
-                "ur_a": ur, "tr_s": tr, "nct": ol.nct.to_dict()}
+                "ur_a": a.current_a, "tr_s": a.duration_s, "nct": ol.nct.to_dict()}
 
     def find_ultimate_gain(self, req, res) -> dict:
         ol = self._need_open_loop()
-        lo = _finite("kp_min_a_s_per_mm",
-                     _or_default(req.kp_min_a_s_per_mm, ex.KP_START_A_S_PER_M / 1e3), 1e-3, 1e3)
-        if not (math.isfinite(req.kp_max_a_s_per_mm) and req.kp_max_a_s_per_mm > lo):
-            raise ValueError("kp_max_a_s_per_mm must be a finite upper bound above kp_min: "
-                             "an ultimate-gain search needs one")
-        hi = _finite("kp_max_a_s_per_mm", req.kp_max_a_s_per_mm, lo, 1e3)
-        step, dur, amp = _trial_args(req)
-        tol = _finite("tolerance_a_s_per_mm", req.tolerance_a_s_per_mm, 0.0, hi)
-        alpha, K = _alpha_and_k(req, ol)
-        ug = ex.ultimate_gain_search(self.stage, ol.nct, lo * 1e3, hi * 1e3, step,
-                                     self._start_m(), dur, abs_tol=tol * 1e3,
-                                     min_amplitude_m=amp,
+        a = rq.GainSearchArgs.of(req)
+        step = a.trial.step_m
+        alpha, K = rq.alpha_and_k(req, ol)
+        ug = ex.ultimate_gain_search(self.stage, ol.nct, a.kp_min, a.kp_max, step,
+                                     self._travel().start_m, a.trial.duration_s,
+                                     abs_tol=a.tolerance, min_amplitude_m=a.trial.threshold_m,
                                      progress=self._progress_fn("find_ultimate_gain"),
-                                     max_bisections=int(req.max_iterations))
+                                     max_bisections=a.max_iterations)
         self.kpu = ug.kpu
         res.kpu_a_s_per_mm, res.step_m = ug.kpu / 1e3, step
         res.trial_kp_a_s_per_mm = [t.kp / 1e3 for t in ug.trials]
@@ -388,25 +348,11 @@ class TunerNode(Node):
                 "trials": [{"kp": t.kp, **asdict(t.verdict)} for t in ug.trials]}
 
     def design(self, req, res) -> dict:
-        if req.sample_time_s and req.sample_time_s != T:
-            raise ValueError(f"sample_time_s {req.sample_time_s!r} s: the controller samples "
-                             f"at {T} s (0: that)")
-        if req.kpu_a_s_per_mm < 0.0 or not math.isfinite(req.kpu_a_s_per_mm):
-            raise ValueError(f"kpu_a_s_per_mm {req.kpu_a_s_per_mm!r} must be > 0 (0: the "
-                             "last ultimate-gain search's)")
-        kpu = _or_default(req.kpu_a_s_per_mm, (self.kpu or 0.0) / 1e3) * 1e3
-        if kpu <= 0.0:
-            raise ValueError("no KPu: run find_ultimate_gain first or give kpu_a_s_per_mm")
-        # the last open-loop run only for what is not given, and to load the NCT
-        need_ol = req.load or not (req.alpha_per_s and req.k_m_per_a_s)
-        ol = self._need_open_loop() if need_ol else None
-        alpha, K = _alpha_and_k(req, ol)
-        wts = list(req.omega_n_t) or list(COMPENSATORS_OMEGA_N_T)
-        names = list(req.names) or [chr(ord("A") + i) for i in range(len(wts))]
-        for w in wts:
-            _finite("omega_n_t", w, 1e-4, 2.0)
-        margin = _finite("margin", _or_default(req.margin, MARGIN_OF_SAFETY), 0.0, 0.99)
-        comps = design_compensators(kpu, alpha, K, T, wts, margin, names)
+        a = rq.DesignArgs.of(req, T, self.kpu)
+        ol = self._need_open_loop() if a.needs_open_loop else None
+        alpha, K = rq.alpha_and_k(req, ol)
+        kpu, margin = a.kpu, a.margin
+        comps = design_compensators(kpu, alpha, K, T, a.omega_n_t, margin, a.names)
         self.compensators = comps
         if req.load:
             self._apply_compensator(comps[-1], ol.nct)
@@ -421,18 +367,18 @@ class TunerNode(Node):
         ol = self._need_open_loop()
         if self.kpu is None:
             raise ValueError("no KPu: run find_ultimate_gain first")
-        wts = [_finite("omega_n_t", w, 1e-4, 2.0) for w in req.omega_n_t] or \
-            list(ProcedureConfig().fig9_omega_n_T)
-        step, dur, amp = _trial_args(req)
-        ztol = _finite("zeta_tolerance", req.zeta_tolerance, 0.0, 1e3)
+        wts = rq.omega_n_ts("omega_n_t", req.omega_n_t) or list(rq.DEFAULTS.fig9_omega_n_T)
+        trial = rq.TrialArgs.of(req)
+        ztol = rq.finite("zeta_tolerance", req.zeta_tolerance, 0.0, 1e3)
         pts, zps = [], []
         for i, w in enumerate(wts):
             zp = zeta_prac(w / T, self.kpu, ol.alpha, ol.K)
-            zmax = _finite("zeta_max", _or_default(req.zeta_max, 5.0 * zp), 0.0, 1e6)
+            zmax = rq.finite("zeta_max", rq.or_default(req.zeta_max, 5.0 * zp), 0.0, 1e6)
             self._progress("check_stability_limit", f"omega_n T = {w}", i / len(wts))
-            pts.append(ex.stability_limit_search(self.stage, ol.nct, ol.K, w, 0.5 * zp, zmax,
-                                                 step, self._start_m(), dur,
-                                                 min_amplitude_m=amp, abs_tol=ztol))
+            pts.append(ex.stability_limit_search(
+                self.stage, ol.nct, ol.K, w, 0.5 * zp, zmax, trial.step_m,
+                self._travel().start_m, trial.duration_s, min_amplitude_m=trial.threshold_m,
+                abs_tol=ztol))
             zps.append(zp)
         gaps = [(p.zeta_limit - z) / z for p, z in zip(pts, zps, strict=True)]
         res.omega_n_t, res.zeta_limit = wts, [p.zeta_limit for p in pts]
@@ -446,23 +392,9 @@ class TunerNode(Node):
 
     def run_step(self, req: RunStep.Request, res: RunStep.Response) -> dict:
         setup = self._setup(req.compensator, req.antiwindup)
-        start = self._in_travel("start_position_m", self._start_m())  # from rest, reproducible
-        if req.relative:
-            target = self._in_travel("target (start + step_m)",
-                                     start + _finite("step_m", req.step_m))
-        else:
-            if req.target_m == 0.0:
-                # what a request that set neither field reads ("{step_m: 1e-5}" without
-                # relative), and the end stop itself
-                raise ValueError("target_m 0 m is the travel's lower end: give target_m, or "
-                                 "relative: true with step_m")
-            target = self._in_travel("target_m", req.target_m)
-        if target == start:
-            raise ValueError("the step height is zero")
-        dur = _finite("duration_s", _or_default(req.duration_s, step_duration_s(target - start)),
-                      0.01, 120.0)
-        band = _finite("settle_band_m", _or_default(req.settle_band_m, 10e-9), 1e-10, 1e-3)
-        r = ex.step_test(self.stage, setup, target - start, dur, start, band)
+        a = rq.StepArgs.of(req, self._travel())
+        start, target = a.start_m, a.target_m
+        r = ex.step_test(self.stage, setup, target - start, a.duration_s, start, a.band_m)
         m = r.metrics
         res.overshoot_ratio, res.rise_time_s = m.overshoot, m.rise_time_s or -1.0
         res.settling_time_s = -1.0 if m.settling_time_s is None else m.settling_time_s
@@ -479,11 +411,11 @@ class TunerNode(Node):
 
     def run_resolution_test(self, req, res) -> dict:
         setup = self._setup(req.compensator)
-        step = _finite("step_m", _or_default(req.step_m, 5e-9), 1e-10, 1e-3)
-        n = int(_finite("n_steps", _or_default(req.n_steps, 6), 1, 1000))
-        dwell = _finite("dwell_s", _or_default(req.dwell_s, 0.2), 0.01, 10.0)
-        self._in_travel("staircase end", self._start_m() + n * step)
-        sc = ex.staircase_test(self.stage, setup, step, n, dwell, start_m=self._start_m())
+        travel = self._travel()
+        a = rq.StaircaseArgs.of(req, travel)
+        step = a.step_m
+        sc = ex.staircase_test(self.stage, setup, step, a.n_steps, a.dwell_s,
+                               start_m=travel.start_m)
         rr = sc.resolution
         res.resolved = all(rr.resolved)
         res.level_reference_m, res.level_mean_m = sc.levels_m.tolist(), list(rr.means_m)
@@ -495,13 +427,12 @@ class TunerNode(Node):
 
     def run_warm_up(self, req, res) -> dict:
         setup = self._setup("")
-        amp = _finite("amplitude_m", _or_default(req.amplitude_m, 20e-3), 0.0, 27e-3)
-        f = _finite("frequency_hz", _or_default(req.frequency_hz, 0.6), 1e-3, 50.0)
-        dur = _finite("duration_s", _or_default(req.duration_s, 40.0), 0.01, 600.0)
-        rate = _finite("curve_rate_hz", req.curve_rate_hz, 0.0, 5000.0)
-        travel = (float(self.get_parameter("travel_min_m").value),
-                  float(self.get_parameter("travel_max_m").value))
-        rec = ex.warm_up_run(self.stage, setup, amp, f, dur, centre_m=0.5 * sum(travel),
+        a = rq.WarmUpArgs.of(req)
+        rate = a.curve_rate_hz
+        t = self._travel()
+        travel = (t.min_m, t.max_m)
+        rec = ex.warm_up_run(self.stage, setup, a.amplitude_m, a.frequency_hz, a.duration_s,
+                             centre_m=0.5 * sum(travel),
                              progress=self._progress_fn("run_warm_up"), travel_m=travel)
         res.max_abs_error_m = float(np.max(np.abs(rec.error_m)))
         res.rms_current_a = float(np.sqrt(np.mean(rec.current_a ** 2)))
@@ -512,38 +443,7 @@ class TunerNode(Node):
         return {"max_abs_error_m": res.max_abs_error_m, "rms_current_a": res.rms_current_a}
 
     def run_full_tuning(self, req: RunFullTuning.Request, res) -> dict:
-        cfg = ProcedureConfig()
-        start = self._in_travel("start_position_m", self._start_m())
-        changes = {"start_m": start, "stability_check": bool(req.check_stability_limit),
-                   "steps": bool(req.run_steps), "resolution": bool(req.run_resolution_test)}
-        if req.open_loop_current_a:
-            changes["open_loop_current_a"] = _finite("open_loop_current_a",
-                                                     req.open_loop_current_a, -6.0, 6.0)
-        if req.open_loop_duration_s:
-            changes["open_loop_duration_s"] = _finite("open_loop_duration_s",
-                                                      req.open_loop_duration_s, 1e-3, 5.0)
-        if req.ultimate_gain_step_m:
-            changes["kpu_step_m"] = _finite("ultimate_gain_step_m", req.ultimate_gain_step_m,
-                                            1e-9, 1e-3)
-        if len(req.omega_n_t):
-            if len(req.omega_n_t) != 3:
-                raise ValueError("omega_n_t must give three values (A, B, C)")
-            changes["compensators_omega_n_T"] = tuple(_finite("omega_n_t", w, 1e-4, 2.0)
-                                                      for w in req.omega_n_t)
-        if req.margin:
-            changes["margin"] = _finite("margin", req.margin, 0.0, 0.99)
-        if len(req.stability_omega_n_t):
-            changes["fig9_omega_n_T"] = tuple(_finite("stability_omega_n_t", w, 1e-4, 2.0)
-                                              for w in req.stability_omega_n_t)
-        if req.warm_up_duration_s:
-            changes["warm_up_duration_s"] = _finite("warm_up_duration_s",
-                                                    req.warm_up_duration_s, 0.01, 600.0)
-        if len(req.step_heights_m):
-            changes["step_heights_m"] = tuple(
-                _finite("step height", h, 1e-9, 40e-3) for h in req.step_heights_m)
-        for h in (*changes.get("step_heights_m", cfg.step_heights_m), cfg.antiwindup_step_m):
-            self._in_travel("a step's target (start_position_m + height)", start + h)
-        cfg = replace(cfg, **changes)
+        cfg = rq.procedure_config(req, self._travel())
         result = run_procedure(self.stage, cfg, self._progress_fn("run_full_tuning"))
         ol, comps = result.open_loop, result.compensators
         self.open_loop, self.kpu, self.compensators = ol, result.ultimate.kpu, comps
