@@ -17,20 +17,17 @@ browser can never hold the loop's writers back. The other topics (none of them o
 loop) are reliable, depth ``event_depth``, and forwarded whole.
 
 Services: the graph's own services (tuner/*, stage/*, controller/*, recorder/*) are
-offered to Foxglove's Service Call panel with CDR request/response schemas; a call is
-decoded, made on the graph with nctf_bringup.client.GraphClient (one at a time) and its
-response encoded back. Parameters: Foxglove's parameter view gets and sets the graph
-nodes' parameters as ``/<node>.<name>``.
+offered to Foxglove's Service Call panel with CDR request/response schemas, and
+Foxglove's parameter view gets and sets the graph nodes' parameters as
+``/<node>.<name>`` (view_calls). The node only wires: the channel planning and rate
+limiting are nctf_bringup.view, the taps view_taps, the process set-up view_process.
 """
 
 from __future__ import annotations
 
-import importlib
 import sys
 import threading
 import time
-from collections import deque
-from pathlib import Path
 from typing import Any
 
 import foxglove
@@ -43,7 +40,6 @@ from foxglove.websocket import (
     Parameter,
     ServerListener,
     Service,
-    ServiceRequest,
     ServiceSchema,
 )
 from nctf_common import intra_process
@@ -51,12 +47,13 @@ from nctf_common.node_main import run_node
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message, serialize_message
 
 from . import view
 from .bag.recording import DEFAULT_TOPICS
 from .recorder_node import message_class
+from .view_calls import GraphCalls
+from .view_process import idle_priority, udp_only_transport
+from .view_taps import LocalTap, event_qos, stream_qos, take
 
 _PARAMS: dict[str, tuple[Any, str]] = {
     "host": ("127.0.0.1", "address to serve on; 0.0.0.0 reaches the network "
@@ -76,29 +73,6 @@ _PARAMS: dict[str, tuple[Any, str]] = {
     "idle_priority": (True, "run every thread of the view at SCHED_IDLE, so that its "
                             "DDS, poll and WebSocket threads never preempt the loop"),
 }
-
-
-def _stream_qos() -> QoSProfile:
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                      reliability=ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.VOLATILE)
-
-
-def _event_qos(depth: int, transient_local: bool) -> QoSProfile:
-    """Reliable for the occasional messages (markers, progress, timing): none of them is
-    on the control loop, and a KEEP_LAST writer never waits for a reader; transient
-    local where the project's publisher is (the experiment markers), so a view started
-    mid-experiment still shows the run's start marker."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if transient_local
-                                  else DurabilityPolicy.VOLATILE))
-
-
-def service_class(type_name: str) -> Any:
-    """'pkg/srv/Type' -> the generated service class."""
-    pkg, kind, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
 class FoxgloveViewNode(Node):
@@ -134,8 +108,8 @@ class FoxgloveViewNode(Node):
         self._listed_services: list = []
         self._unserved = False
         self._offered_skipped: dict[str, str] = {}
-        self._calls = None  # GraphClient, made at the first call
-        self._calls_lock = threading.Lock()
+        self.calls = GraphCalls(self.context.get_domain_id(), self.get_logger(),
+                                self._graph_nodes, float(p["service_timeout_s"]))
         self._lock = threading.Lock()  # channels and taps: discovery vs the poll thread
         caps = [Capability.Time]
         if p["services"]:
@@ -242,7 +216,7 @@ class FoxgloveViewNode(Node):
 
         return Service(name, schema=ServiceSchema(
             type_name, request=schema("Request", req), response=schema("Response", res)),
-            handler=lambda request, n=name, t=type_name: self._call(n, t, request))
+            handler=lambda request, n=name, t=type_name: self.calls.call(n, t, request))
 
     # -- forwarding ----------------------------------------------------------------------
     def _poll_loop(self) -> None:
@@ -280,7 +254,7 @@ class FoxgloveViewNode(Node):
         """Forward what the taps hold."""
         for topic, (sub, tap) in self.taps.items():
             channel = self.channels[topic]
-            for data in tap.poll(lambda s=sub: _take(s)):
+            for data in tap.poll(lambda s=sub: take(s)):
                 channel.log(data, log_time=self.sim_clock.log_time(tap.plan, data))
         if self.sim_clock.latest_ns != self._sent_time and self.taps:
             self._sent_time = self.sim_clock.latest_ns
@@ -299,7 +273,7 @@ class FoxgloveViewNode(Node):
             self.get_logger().info(f"a client subscribed to {topic}: taken in-process")
             return
         known = DEFAULT_TOPICS.get(topic)
-        qos = _stream_qos() if plan.stream else _event_qos(
+        qos = stream_qos() if plan.stream else event_qos(
             self.event_depth, known is not None and known.durability == "transient_local")
         sub = self._taps_node.create_subscription(
             message_class(plan.type), topic, lambda _m: None, qos, raw=True)
@@ -327,86 +301,9 @@ class FoxgloveViewNode(Node):
             self.get_logger().info("forwarded msg/s: " + ", ".join(
                 f"{t} {r:.0f}" for t, r in sorted(rates.items())))
 
-    # -- services and parameters (called on the server's threads) -----------------------
-    def _graph_client(self) -> Any:
-        if self._calls is None:
-            from .client import GraphClient
-
-            domain = self.context.get_domain_id()
-            self._calls = GraphClient(domain, name="_foxglove_view_calls")
-        return self._calls
-
-    def _call(self, name: str, type_name: str, request: ServiceRequest) -> bytes:
-        """A Foxglove service call made on the graph; an exception's text is what the
-        client is told (the SDK answers a raised error with a call failure)."""
-        srv = service_class(type_name)
-        try:
-            req = deserialize_message(bytes(request.payload), srv.Request)
-        except Exception as exc:
-            raise ValueError(f"{name}: the request is not a CDR {type_name} "
-                             f"request ({exc})") from exc
-        self.get_logger().info(f"Foxglove client {request.client_id} calls {name}")
-        with self._calls_lock:
-            res = self._graph_client().call(
-                srv, name, req, float(self.get_parameter("service_timeout_s").value))
-        if res is None:
-            raise RuntimeError(f"{name}: no answer")
-        return serialize_message(res)
-
-    def get_parameters(self, names: list[str]) -> list[Parameter]:
-        """Parameters of the graph's nodes as '/<node>.<name>' (all of them when names
-        is empty)."""
-        from rcl_interfaces.srv import GetParameters, ListParameters
-
-        out: list[Parameter] = []
-        wanted = _by_node(names)
-        with self._calls_lock:
-            client = self._graph_client()
-            nodes = wanted or {
-                (ns.rstrip("/") + "/" + n): [] for n, ns in self.get_node_names_and_namespaces()
-                if not n.startswith("_") and n != self.get_name()}
-            for node, params in nodes.items():
-                if not params:
-                    listed = client.call(ListParameters, f"{node}/list_parameters",
-                                         ListParameters.Request(), 5.0)
-                    params = list(listed.result.names) if listed else []
-                if not params:
-                    continue
-                got = client.call(GetParameters, f"{node}/get_parameters",
-                                  GetParameters.Request(names=params), 5.0)
-                if got is None:
-                    continue
-                for pname, value in zip(params, got.values, strict=False):
-                    native = _native(value)
-                    if native is not None:
-                        out.append(Parameter(f"{node}.{pname}", value=native))
-        return out
-
-    def set_parameters(self, params: list[Parameter]) -> list[Parameter]:
-        """Set '/<node>.<name>' parameters on their nodes; a refused value is logged
-        with the node's reason and the current value is returned."""
-        from rcl_interfaces.srv import SetParameters
-        from rclpy.parameter import Parameter as RosParameter
-
-        current = {p.name: p.get_value() for p in self.get_parameters(
-            [p.name for p in params])}
-        with self._calls_lock:
-            client = self._graph_client()
-            for p in params:
-                node, _, pname = p.name.partition(".")  # node names have no dots
-                value = p.get_value()
-                if isinstance(current.get(p.name), float) and isinstance(value, int) \
-                        and not isinstance(value, bool):
-                    value = float(value)  # JSON's 960 for a double parameter
-                res = client.call(SetParameters, f"{node}/set_parameters",
-                                  SetParameters.Request(parameters=[
-                                      RosParameter(pname, value=value).to_parameter_msg()]),
-                                  5.0)
-                if res is None or not res.results[0].successful:
-                    self.get_logger().warning(
-                        f"set {p.name} = {value!r} refused: "
-                        f"{res.results[0].reason if res else 'no answer'}")
-        return self.get_parameters([p.name for p in params])
+    def _graph_nodes(self) -> list[str]:
+        return [ns.rstrip("/") + "/" + n for n, ns in self.get_node_names_and_namespaces()
+                if not n.startswith("_") and n != self.get_name()]
 
     def close(self) -> None:
         """Stop the poll thread and the server; idempotent (main() and destroy_node,
@@ -419,8 +316,7 @@ class FoxgloveViewNode(Node):
         for topic in list(self.taps):
             self._close_tap(topic)
         self.server.stop()
-        if self._calls is not None:
-            self._calls.close()
+        self.calls.close()
         self._taps_node.destroy_node()
 
     def destroy_node(self) -> None:
@@ -428,76 +324,8 @@ class FoxgloveViewNode(Node):
         super().destroy_node()
 
 
-def idle_priority() -> int:
-    """Put every thread of this process at SCHED_IDLE; returns how many.
-
-    Why: on the two-core machine a reader of /stage/state wakes at 5 kHz, and every
-    wake-up preempted the simulator or the controller in the middle of a lockstep round
-    trip (the rate halved with /stage/state subscribed). An idle-priority thread runs
-    only on a core nobody else wants, so the loop keeps its cores; the view then
-    forwards less when the machine is busy, never slows the stage. Threads started later
-    (a service call's participant) inherit it from the thread that starts them."""
-    import os
-
-    n = 0
-    for tid in os.listdir("/proc/self/task"):
-        try:
-            os.sched_setscheduler(int(tid), os.SCHED_IDLE, os.sched_param(0))
-            n += 1
-        except (OSError, AttributeError):
-            continue
-    return n
-
-
 class ServeError(RuntimeError):
     """The WebSocket server could not start (address in use, bad host)."""
-
-
-class LocalTap:
-    """A tap of a topic published in this process (the view composed with the stage):
-    the in-process handoff gives each message to `receive` in the loop's thread; `take`
-    gives them to the poll thread (deque append and popleft are atomic). A stream keeps
-    only the newest, other topics up to `depth`."""
-
-    def __init__(self, stream: bool, depth: int) -> None:
-        self._queue: deque[bytes] = deque(maxlen=1 if stream else max(1, depth))
-
-    def receive(self, data: bytes) -> None:
-        self._queue.append(data)
-
-    def take(self) -> bytes | None:
-        try:
-            return self._queue.popleft()
-        except IndexError:
-            return None
-
-
-def _take(sub: Any) -> bytes | None:
-    if isinstance(sub, LocalTap):
-        return sub.take()
-    with sub.handle:
-        got = sub.handle.take_message(sub.msg_type, True)
-    return None if got is None else got[0]
-
-
-def _by_node(names: list[str]) -> dict[str, list[str]]:
-    out: dict[str, list[str]] = {}
-    for n in names:
-        node, _, pname = n.partition(".")  # node names have no dots, parameters may
-        if node.startswith("/") and pname:
-            out.setdefault(node, []).append(pname)
-    return out
-
-
-def _native(value: Any) -> Any:
-    """rcl_interfaces ParameterValue -> a Python value Foxglove shows (None: not set)."""
-    from rclpy.parameter import parameter_value_to_python
-
-    try:
-        v = parameter_value_to_python(value)
-    except Exception:  # an unset or unknown-type value: not shown
-        return None
-    return list(v) if isinstance(v, (tuple,)) or hasattr(v, "tolist") else v
 
 
 class _Listener(ServerListener):
@@ -511,7 +339,7 @@ class _Listener(ServerListener):
     def on_get_parameters(self, client: Any, param_names: list[str],
                           request_id: str | None = None) -> list[Parameter]:
         try:
-            return self.node.get_parameters(list(param_names))
+            return self.node.calls.get_parameters(list(param_names))
         except Exception as exc:  # never let a client's request take the server down
             self.node.get_logger().warning(f"get parameters failed: {exc}")
             return []
@@ -519,35 +347,10 @@ class _Listener(ServerListener):
     def on_set_parameters(self, client: Any, parameters: list[Parameter],
                           request_id: str | None = None) -> list[Parameter]:
         try:
-            return self.node.set_parameters(list(parameters))
+            return self.node.calls.set_parameters(list(parameters))
         except Exception as exc:
             self.node.get_logger().warning(f"set parameters failed: {exc}")
             return []
-
-
-def udp_only_transport(env: dict[str, str]) -> str:
-    """Give this process Fast DDS over UDP on 127.0.0.1 only (the project's loopback
-    profile, docs/security.md), unless NCTF_VIEW_TRANSPORT=default; returns what it did.
-
-    Why: over shared memory a writer's sample stays referenced in its segment until
-    every reader's process has taken it in, so a view that falls behind (it runs at idle
-    priority, on a busy machine) held back the simulator's and the controller's writers:
-    with /stage/state subscribed the lockstep rate halved. Over UDP a reader that falls
-    behind loses datagrams in its own socket; the writer's send never waits. The graph's
-    nodes talk to it over 127.0.0.1 whatever their own mode (docs/security.md)."""
-    if env.get("NCTF_VIEW_TRANSPORT", "udp") != "udp":
-        return "the process's own DDS transports (NCTF_VIEW_TRANSPORT)"
-    if env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
-        return f"the default transports of {env['RMW_IMPLEMENTATION']}"
-    from ament_index_python.packages import get_package_share_directory
-
-    profile = Path(get_package_share_directory("nctf_bringup")) / "config" / \
-        "fastdds_loopback_udp.xml"
-    if not profile.is_file():
-        return f"the default transports ({profile} is missing)"
-    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"  # rmw reads the profile's only so
-    return "UDP on 127.0.0.1 only (no shared memory)"
 
 
 def main(argv: list[str] | None = None) -> int:
