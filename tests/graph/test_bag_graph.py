@@ -16,7 +16,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from graph_helpers import REPO_INSTALL, RosProcess, domain_id, python_exe, ros_env
+from graph_helpers import REPO_INSTALL, RosProcess, python_exe
 from nctf_bringup.bag.extract import experiment_table
 from nctf_bringup.bag.reader import BagReader
 
@@ -25,15 +25,6 @@ pytestmark = pytest.mark.slow
 PUBLISHER = Path(__file__).resolve().parents[1] / "bag_publisher.py"
 LIB = REPO_INSTALL / "nctf_bringup" / "lib" / "nctf_bringup"
 SAMPLES = 25000  # 5 s of stage time at 5 kHz: ~105k messages
-
-
-@pytest.fixture(scope="module")
-def graph_env(tmp_path_factory):
-    if not (LIB / "recorder_node").is_file():
-        pytest.fail(f"{LIB} has no recorder_node: run ./scripts/setup.sh first")
-    home = tmp_path_factory.mktemp("ros")
-    with domain_id() as dom:
-        yield ros_env(install=REPO_INSTALL, domain=dom, ros_home=home)
 
 
 def run_publisher(args: list[str], env: dict, timeout: float) -> dict:

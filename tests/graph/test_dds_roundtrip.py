@@ -1,7 +1,8 @@
 """Custom nctf_msgs types travel between two separate processes over DDS.
 
-Each test holds its own ROS_DOMAIN_ID, discovers on localhost only, and stops the
-processes it started by PID. Uses the workspace install built by scripts/setup.sh.
+The module holds its own ROS_DOMAIN_ID (conftest's graph_env), discovers on this host
+only, and stops the processes it started by PID. Uses the workspace install built by
+scripts/setup.sh.
 """
 
 from __future__ import annotations
@@ -12,14 +13,6 @@ import pytest
 from graph_helpers import REPO_INSTALL, RosProcess, domain_id, peer_cmd, ros_env, run_peer
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture
-def graph_env(tmp_path):
-    if not (REPO_INSTALL / "nctf_msgs").is_dir():
-        pytest.fail(f"{REPO_INSTALL} has no nctf_msgs: run ./scripts/setup.sh first")
-    with domain_id() as dom:
-        yield ros_env(install=REPO_INSTALL, domain=dom, ros_home=tmp_path / "ros")
 
 
 def test_stage_state_message_published_by_one_process_is_received_by_another(
