@@ -133,6 +133,30 @@ def test_cli_without_a_graph_says_so_clearly(tmp_path):
         assert down.returncode == 0 and "nothing to stop" in down.stdout
 
 
+@pytest.mark.parametrize("where", ["ros2 run", "venv PATH"])
+def test_graph_and_nctf_are_commands_of_the_install_and_the_venv(tmp_path, where):
+    """`ros2 run nctf_bringup graph|nctf` runs these executables in a sourced shell;
+    scripts/setup.sh puts the same names on the venv's PATH, for any shell."""
+    with domain_id() as dom:
+        if where == "ros2 run":
+            bins = REPO_INSTALL / "nctf_bringup" / "lib" / "nctf_bringup"
+            env = ros_env(install=REPO_INSTALL, domain=dom)
+        else:
+            bins = Path(sys.executable).parent
+            env = {k: v for k, v in os.environ.items()
+                   if k not in ("PYTHONPATH", "AMENT_PREFIX_PATH", "LD_LIBRARY_PATH")}
+        o = opts(dom, tmp_path / "run")
+        st = subprocess.run([str(bins / "graph"), *o, "status"], capture_output=True,
+                            text=True, timeout=60, env=env, stdin=subprocess.DEVNULL)
+        assert st.returncode == 3, st.stdout + st.stderr
+        assert f"no graph started from here on ROS_DOMAIN_ID={dom}" in st.stdout
+        cli = subprocess.run([str(bins / "nctf"), *o, "--wait", "1", "status"],
+                             capture_output=True, text=True, timeout=60, env=env,
+                             stdin=subprocess.DEVNULL)
+        assert cli.returncode == 2, cli.stdout + cli.stderr
+        assert f"the graph is not up on ROS_DOMAIN_ID={dom}" in cli.stderr
+
+
 def test_interrupted_up_stops_what_it_started(tmp_path):
     run_dir = tmp_path / "run"
     state = run_dir / "graph.json"

@@ -38,6 +38,13 @@ from nctf_bringup.bag.extract import (
 from nctf_bringup.bag.reader import BagError, BagReader
 
 
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def step_figure(exp, tr, out: Path) -> Path:
     p = exp.parameters
     x0 = tr.position_m[0]
@@ -62,11 +69,7 @@ def step_figure(exp, tr, out: Path) -> Path:
     ax[2].set_xlabel("time from the step (ms)")
     ax[2].legend(loc="upper right")
     fig.suptitle(f"step {h * 1e9:.0f} nm, run {exp.run_id}")
-    fig.tight_layout()
-    path = out / f"step_{exp.run_id}.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, out / f"step_{exp.run_id}.png")
 
 
 def phase_plane(steps, nct, out: Path) -> Path:
@@ -87,11 +90,7 @@ def phase_plane(steps, nct, out: Path) -> Path:
     ax.axvline(0, color="0.7", lw=0.5)
     ax.legend(fontsize=8)
     ax.set_title("phase plane")
-    fig.tight_layout()
-    path = out / "phase_plane.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "phase_plane.png")
 
 
 def ultimate_gain(trials, out: Path) -> Path:
@@ -109,11 +108,7 @@ def ultimate_gain(trials, out: Path) -> Path:
     ax.set_ylabel("error (nm)")
     ax.legend(fontsize=8)
     ax.set_title("ultimate-gain search (P-only NCTF)")
-    fig.tight_layout()
-    path = out / "ultimate_gain.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "ultimate_gain.png")
 
 
 def stability_map(points, out: Path) -> Path:
@@ -128,11 +123,7 @@ def stability_map(points, out: Path) -> Path:
     ax.set_yscale("log")
     ax.legend()
     ax.set_title("NCTF stability-limit trials")
-    fig.tight_layout()
-    path = out / "stability_map.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "stability_map.png")
 
 
 def main(argv: list[str] | None = None) -> int:

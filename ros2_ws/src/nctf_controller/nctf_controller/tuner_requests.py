@@ -35,6 +35,11 @@ def or_default(v: float, default: float) -> float:
     return default if v == 0.0 else v
 
 
+def given(req: Any, name: str, default: float, lo: float, hi: float) -> float:
+    """Field `name` of the request, its 0 meaning `default`, checked to lie in [lo, hi]."""
+    return finite(name, or_default(getattr(req, name), default), lo, hi)
+
+
 def omega_n_ts(name: str, values: Any) -> list[float]:
     return [finite(name, w, *OMEGA_N_T_RANGE) for w in values]
 
@@ -60,13 +65,10 @@ class OpenLoopArgs:
 
     @classmethod
     def of(cls, req: Any) -> OpenLoopArgs:
-        tr = finite("duration_s", or_default(req.duration_s, DEFAULTS.open_loop_duration_s),
-                    1e-3, 5.0)
-        return cls(finite("current_a", or_default(req.current_a, DEFAULTS.open_loop_current_a),
-                          *CURRENT_RANGE_A),
+        tr = given(req, "duration_s", DEFAULTS.open_loop_duration_s, 1e-3, 5.0)
+        return cls(given(req, "current_a", DEFAULTS.open_loop_current_a, *CURRENT_RANGE_A),
                    tr,
-                   finite("record_s", or_default(req.record_s, DEFAULTS.open_loop_record_s),
-                          tr, 30.0))
+                   given(req, "record_s", DEFAULTS.open_loop_record_s, tr, 30.0))
 
 
 @dataclass(frozen=True)
@@ -81,19 +83,16 @@ class TrialArgs:
     @classmethod
     def of(cls, req: Any) -> TrialArgs:
         return cls(
-            finite("step_m", or_default(req.step_m, ex.GAIN_TRIAL_STEP_M), 1e-9, 1e-3),
-            finite("trial_duration_s",
-                   or_default(req.trial_duration_s, ex.GAIN_TRIAL_DURATION_S), 0.25, 10.0),
-            finite("oscillation_threshold_m",
-                   or_default(req.oscillation_threshold_m, ex.OSCILLATION_THRESHOLD_M),
-                   1e-9, 1e-3))
+            given(req, "step_m", ex.GAIN_TRIAL_STEP_M, 1e-9, 1e-3),
+            given(req, "trial_duration_s", ex.GAIN_TRIAL_DURATION_S, 0.25, 10.0),
+            given(req, "oscillation_threshold_m", ex.OSCILLATION_THRESHOLD_M, 1e-9, 1e-3))
 
 
 def alpha_and_k(req: Any, ol: ex.OpenLoopResult | None) -> tuple[float, float]:
     """alpha (1/s) and K (m/(A s)) as the request gives them, 0 meaning the open-loop
     run's (`ol` may be None only when the request gives both)."""
-    return (finite("alpha_per_s", or_default(req.alpha_per_s, ol and ol.alpha), 1.0, 1e5),
-            finite("k_m_per_a_s", or_default(req.k_m_per_a_s, ol and ol.K), 1e-6, 10.0))
+    return (given(req, "alpha_per_s", ol and ol.alpha, 1.0, 1e5),
+            given(req, "k_m_per_a_s", ol and ol.K, 1e-6, 10.0))
 
 
 @dataclass(frozen=True)
@@ -108,8 +107,7 @@ class GainSearchArgs:
 
     @classmethod
     def of(cls, req: Any) -> GainSearchArgs:
-        lo = finite("kp_min_a_s_per_mm",
-                    or_default(req.kp_min_a_s_per_mm, ex.KP_START_A_S_PER_M / 1e3), 1e-3, 1e3)
+        lo = given(req, "kp_min_a_s_per_mm", ex.KP_START_A_S_PER_M / 1e3, 1e-3, 1e3)
         if not (math.isfinite(req.kp_max_a_s_per_mm) and req.kp_max_a_s_per_mm > lo):
             raise ValueError("kp_max_a_s_per_mm must be a finite upper bound above kp_min: "
                              "an ultimate-gain search needs one")
@@ -143,7 +141,7 @@ class DesignArgs:
             raise ValueError("no KPu: run find_ultimate_gain first or give kpu_a_s_per_mm")
         wts = omega_n_ts("omega_n_t", req.omega_n_t) or list(COMPENSATORS_OMEGA_N_T)
         names = list(req.names) or [chr(ord("A") + i) for i in range(len(wts))]
-        margin = finite("margin", or_default(req.margin, MARGIN_OF_SAFETY), 0.0, 0.99)
+        margin = given(req, "margin", MARGIN_OF_SAFETY, 0.0, 0.99)
         return cls(kpu, wts, names, margin,
                    bool(req.load) or not (req.alpha_per_s and req.k_m_per_a_s))
 
@@ -171,10 +169,8 @@ class StepArgs:
             target = travel.check("target_m", req.target_m)
         if target == start:
             raise ValueError("the step height is zero")
-        dur = finite("duration_s", or_default(req.duration_s, step_duration_s(target - start)),
-                     0.01, 120.0)
-        band = finite("settle_band_m", or_default(req.settle_band_m, DEFAULTS.band_m),
-                      1e-10, 1e-3)
+        dur = given(req, "duration_s", step_duration_s(target - start), 0.01, 120.0)
+        band = given(req, "settle_band_m", DEFAULTS.band_m, 1e-10, 1e-3)
         return cls(start, target, dur, band)
 
 
@@ -186,10 +182,9 @@ class StaircaseArgs:
 
     @classmethod
     def of(cls, req: Any, travel: Travel) -> StaircaseArgs:
-        step = finite("step_m", or_default(req.step_m, DEFAULTS.staircase_step_m), 1e-10, 1e-3)
-        n = int(finite("n_steps", or_default(req.n_steps, DEFAULTS.staircase_steps), 1, 1000))
-        dwell = finite("dwell_s", or_default(req.dwell_s, DEFAULTS.staircase_dwell_s),
-                       0.01, 10.0)
+        step = given(req, "step_m", DEFAULTS.staircase_step_m, 1e-10, 1e-3)
+        n = int(given(req, "n_steps", DEFAULTS.staircase_steps, 1, 1000))
+        dwell = given(req, "dwell_s", DEFAULTS.staircase_dwell_s, 0.01, 10.0)
         travel.check("staircase end", travel.start_m + n * step)
         return cls(step, n, dwell)
 
@@ -205,12 +200,9 @@ class WarmUpArgs:
     @classmethod
     def of(cls, req: Any) -> WarmUpArgs:
         return cls(
-            finite("amplitude_m", or_default(req.amplitude_m, ex.WARM_UP_AMPLITUDE_M),
-                   0.0, 27e-3),
-            finite("frequency_hz", or_default(req.frequency_hz, ex.WARM_UP_FREQUENCY_HZ),
-                   1e-3, 50.0),
-            finite("duration_s", or_default(req.duration_s, DEFAULTS.warm_up_duration_s),
-                   0.01, 600.0),
+            given(req, "amplitude_m", ex.WARM_UP_AMPLITUDE_M, 0.0, 27e-3),
+            given(req, "frequency_hz", ex.WARM_UP_FREQUENCY_HZ, 1e-3, 50.0),
+            given(req, "duration_s", DEFAULTS.warm_up_duration_s, 0.01, 600.0),
             finite("curve_rate_hz", req.curve_rate_hz, 0.0, 5000.0))
 
 
