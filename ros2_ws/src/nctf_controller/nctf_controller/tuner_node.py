@@ -19,10 +19,8 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import asdict
 from pathlib import Path
 
-import numpy as np
 from nctf_common.node_main import run_node
 from nctf_common.qos import service_qos
 from nctf_common.timing import SAMPLE_PERIOD_S
@@ -48,6 +46,7 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from . import experiments as ex
+from . import tuner_replies as reply
 from . import tuner_requests as rq
 from .control_law import Mode
 from .design import (
@@ -56,7 +55,6 @@ from .design import (
     zeta_prac,
 )
 from .nct import Nct
-from .paper_table import paper_table, summarise
 from .procedure import run_procedure
 from .ros_stage import CancelledError, RosStage, StageError, to_yaml
 from .stage import ControlSetup, RunRecord
@@ -295,10 +293,14 @@ class TunerNode(Node):
         return rq.Travel(float(g("travel_min_m").value), float(g("travel_max_m").value),
                          float(g("start_position_m").value))
 
-    def _apply_compensator(self, comp: Compensator, nct: Nct) -> None:
+    def _load(self, nct: Nct) -> None:
+        """controller/load_nct (the origin is implied there)."""
         self.stage._call(self._load_nct, LoadNct.Request(
             error_m=nct.e_knots[1:].tolist(), error_rate_m_s=nct.rate_knots[1:].tolist(),
             alpha_per_s=float(nct.alpha)))
+
+    def _apply_compensator(self, comp: Compensator, nct: Nct) -> None:
+        self._load(nct)
         self.stage._call(self._set_mode, SetControllerMode.Request(
             mode=Mode.NCTF.value, set_gains=True, kp_a_s_per_m=comp.kp, ki_a_per_m=comp.ki,
             antiwindup=True))
@@ -310,20 +312,8 @@ class TunerNode(Node):
                                      start_m=self._travel().start_m)
         self.open_loop = ol
         if req.load_nct:
-            n = ol.nct
-            self.stage._call(self._load_nct, LoadNct.Request(
-                error_m=n.e_knots[1:].tolist(), error_rate_m_s=n.rate_knots[1:].tolist(),
-                alpha_per_s=n.alpha))
-        r = ol.record
-        res.final_displacement_m, res.k_m_per_a_s, res.alpha_per_s = ol.build.xf, ol.K, ol.alpha
-        res.max_velocity_m_s = float(np.max(np.abs(ol.velocity_m_s)))
-        res.time_s, res.position_m = r.t_s.tolist(), (r.laser_m - r.laser_m[0]).tolist()
-        res.velocity_m_s, res.current_a_curve = ol.velocity_m_s.tolist(), r.current_a.tolist()
-        res.nct_error_m = ol.nct.e_knots.tolist()
-        res.nct_error_rate_m_s = ol.nct.rate_knots.tolist()
-        res.message = f"alpha {ol.alpha:.1f} 1/s, K {ol.K * 1e3:.2f} mm/(A s)"
-        return {"alpha_per_s": ol.alpha, "k_m_per_a_s": ol.K, "xf_m": ol.build.xf,
-                "ur_a": a.current_a, "tr_s": a.duration_s, "nct": ol.nct.to_dict()}
+            self._load(ol.nct)
+        return reply.open_loop(res, ol, a.current_a, a.duration_s)
 
     def find_ultimate_gain(self, req, res) -> dict:
         ol = self._need_open_loop()
@@ -336,16 +326,7 @@ class TunerNode(Node):
                                      progress=self._progress_fn("find_ultimate_gain"),
                                      max_bisections=a.max_iterations)
         self.kpu = ug.kpu
-        res.kpu_a_s_per_mm, res.step_m = ug.kpu / 1e3, step
-        res.trial_kp_a_s_per_mm = [t.kp / 1e3 for t in ug.trials]
-        res.trial_oscillated = [t.verdict.sustained for t in ug.trials]
-        res.trial_amplitude_m = [t.verdict.amplitude_m for t in ug.trials]
-        wn = np.geomspace(0.01 / T, 0.5 / T, 30)
-        res.omega_n_rad_s = wn.tolist()
-        res.zeta_prac = [zeta_prac(w, ug.kpu, alpha, K) for w in wn]  # Eq. 5
-        res.message = f"KPu {ug.kpu / 1e3:.3f} A s/mm with a {step * 1e6:g} um step"
-        return {"kpu_a_s_per_m": ug.kpu, "kp_stable_a_s_per_m": ug.kp_stable, "step_m": step,
-                "trials": [{"kp": t.kp, **asdict(t.verdict)} for t in ug.trials]}
+        return reply.ultimate_gain(res, ug, step, alpha, K, T)
 
     def design(self, req, res) -> dict:
         a = rq.DesignArgs.of(req, T, self.kpu)
@@ -356,12 +337,7 @@ class TunerNode(Node):
         self.compensators = comps
         if req.load:
             self._apply_compensator(comps[-1], ol.nct)
-        res.names, res.omega_n_t = [c.name for c in comps], [c.omega_n_T for c in comps]
-        res.omega_n_rad_s = [c.omega_n for c in comps]
-        res.zeta_prac = [zeta_prac(c.omega_n, kpu, alpha, K) for c in comps]
-        res.zeta, res.kp_a_s_per_m = [c.zeta for c in comps], [c.kp for c in comps]
-        res.ki_a_per_m = [c.ki for c in comps]
-        return {"compensators": [asdict(c) for c in comps], "margin": margin}
+        return reply.design(res, comps, kpu, alpha, K, margin)
 
     def check_stability_limit(self, req, res) -> dict:
         ol = self._need_open_loop()
@@ -380,12 +356,7 @@ class TunerNode(Node):
                 self._travel().start_m, trial.duration_s, min_amplitude_m=trial.threshold_m,
                 abs_tol=ztol))
             zps.append(zp)
-        gaps = [(p.zeta_limit - z) / z for p, z in zip(pts, zps, strict=True)]
-        res.omega_n_t, res.zeta_limit = wts, [p.zeta_limit for p in pts]
-        res.zeta_prac, res.gap = zps, gaps
-        res.mean_gap = float(np.mean(np.abs(gaps)))
-        res.message = f"mean gap {res.mean_gap * 100:.1f}%"
-        return {"points": [asdict(p) for p in pts], "zeta_prac": zps, "mean_gap": res.mean_gap}
+        return reply.stability_limit(res, wts, pts, zps)
 
     def _setup(self, name: str, antiwindup: bool = True) -> ControlSetup:
         return ex.nctf_setup(self._compensator(name), self._need_open_loop().nct, antiwindup)
@@ -395,19 +366,7 @@ class TunerNode(Node):
         a = rq.StepArgs.of(req, self._travel())
         start, target = a.start_m, a.target_m
         r = ex.step_test(self.stage, setup, target - start, a.duration_s, start, a.band_m)
-        m = r.metrics
-        res.overshoot_ratio, res.rise_time_s = m.overshoot, m.rise_time_s or -1.0
-        res.settling_time_s = -1.0 if m.settling_time_s is None else m.settling_time_s
-        res.final_error_m = m.final_error_m
-        res.max_abs_current_a = float(np.max(np.abs(r.record.current_a)))
-        res.saturated_fraction = float(np.mean(r.record.saturated))
-        res.time_s, res.reference_m = r.record.t_s.tolist(), r.record.reference_m.tolist()
-        res.position_m, res.current_a = r.record.laser_m.tolist(), r.record.current_a.tolist()
-        res.message = (f"step {(target - start) * 1e3:.6g} mm, antiwindup "
-                       f"{'on' if req.antiwindup else 'off'}: overshoot "
-                       f"{m.overshoot * 100:.4f}%, steady error "
-                       f"{m.steady_state_error_m * 1e9:.2f} nm")
-        return {"height_m": target - start, "start_m": start, **asdict(m)}
+        return reply.step(res, r, start, target, req.antiwindup)
 
     def run_resolution_test(self, req, res) -> dict:
         setup = self._setup(req.compensator)
@@ -416,31 +375,17 @@ class TunerNode(Node):
         step = a.step_m
         sc = ex.staircase_test(self.stage, setup, step, a.n_steps, a.dwell_s,
                                start_m=travel.start_m)
-        rr = sc.resolution
-        res.resolved = all(rr.resolved)
-        res.level_reference_m, res.level_mean_m = sc.levels_m.tolist(), list(rr.means_m)
-        res.level_std_m = list(rr.stds_m)
-        res.time_s, res.reference_m = sc.record.t_s.tolist(), sc.record.reference_m.tolist()
-        res.position_m = sc.record.laser_m.tolist()
-        res.message = f"{sum(rr.resolved)}/{len(rr.resolved)} steps of {step * 1e9:g} nm resolved"
-        return {"step_m": step, **asdict(rr)}
+        return reply.staircase(res, sc, step)
 
     def run_warm_up(self, req, res) -> dict:
         setup = self._setup("")
         a = rq.WarmUpArgs.of(req)
-        rate = a.curve_rate_hz
         t = self._travel()
         travel = (t.min_m, t.max_m)
         rec = ex.warm_up_run(self.stage, setup, a.amplitude_m, a.frequency_hz, a.duration_s,
                              centre_m=0.5 * sum(travel),
                              progress=self._progress_fn("run_warm_up"), travel_m=travel)
-        res.max_abs_error_m = float(np.max(np.abs(rec.error_m)))
-        res.rms_current_a = float(np.sqrt(np.mean(rec.current_a ** 2)))
-        if rate > 0:
-            step = max(1, round(1.0 / (rate * T)))
-            res.time_s, res.reference_m = rec.t_s[::step].tolist(), rec.reference_m[::step].tolist()
-            res.position_m = rec.laser_m[::step].tolist()
-        return {"max_abs_error_m": res.max_abs_error_m, "rms_current_a": res.rms_current_a}
+        return reply.warm_up(res, rec, a.curve_rate_hz, T)
 
     def run_full_tuning(self, req: RunFullTuning.Request, res) -> dict:
         cfg = rq.procedure_config(req, self._travel())
@@ -448,23 +393,8 @@ class TunerNode(Node):
         ol, comps = result.open_loop, result.compensators
         self.open_loop, self.kpu, self.compensators = ol, result.ultimate.kpu, comps
         self._apply_compensator(comps[-1], ol.nct)
-        res.alpha_per_s, res.k_m_per_a_s = ol.alpha, ol.K
-        res.kpu_a_s_per_mm = result.ultimate.kpu / 1e3
-        res.chosen_compensator = comps[-1].name
-        res.kp_a_s_per_m, res.ki_a_per_m = comps[-1].kp, comps[-1].ki
-        res.step_heights_m = list(result.fig15)
-        res.step_final_error_m = [r.metrics.final_error_m for r in result.fig15.values()]
-        res.step_settling_time_s = [-1.0 if r.metrics.settling_time_s is None
-                                    else r.metrics.settling_time_s for r in result.fig15.values()]
-        table = [asdict(r) for r in paper_table(summarise(result))]
-        summary = {"alpha_per_s": ol.alpha, "k_m_per_a_s": ol.K,
-                   "kpu_a_s_per_m": result.ultimate.kpu,
-                   "compensators": [asdict(c) for c in comps], "paper_table": table,
-                   "nct": ol.nct.to_dict()}
+        summary = reply.full_tuning(res, result)
         res.report_yaml = to_yaml(summary)
-        res.message = (f"alpha {ol.alpha:.1f} 1/s, K {ol.K * 1e3:.2f} mm/(A s), KPu "
-                       f"{res.kpu_a_s_per_mm:.3f} A s/mm; {comps[-1].name} applied; "
-                       f"{sum(r['meets'] for r in table)}/{len(table)} paper claims met")
         return summary
 
 
