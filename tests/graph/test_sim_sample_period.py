@@ -25,3 +25,34 @@ def test_the_sample_period_cannot_change_on_a_running_simulator():
         assert not res.successful and "read-only" in res.reason, res
         assert node.get_parameter("sample_period_s").value == SAMPLE_PERIOD_S
         assert node.plant.params.sample_period_s == SAMPLE_PERIOD_S
+
+
+def test_a_refused_start_leaves_no_node_on_the_graph():
+    """The refused node is destroyed at once: as long as its exception was referenced
+    (pytest keeps it) its participant went on announcing it, and a later test that got
+    the same domain saw a ballscrew_sim that was not there."""
+    import time
+
+    import rclpy
+    from graph_helpers import domain_id
+    from rclpy.context import Context
+
+    with domain_id() as dom:
+        rclpy.init(domain_id=dom, args=["--ros-args", "-p", "sample_period_s:=0.0001"])
+        try:
+            with pytest.raises(ValueError) as refused:
+                SimNode()
+        finally:
+            rclpy.try_shutdown()
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=dom)
+        try:
+            probe = rclpy.create_node("_probe", context=ctx)
+            seen, deadline = set(), time.monotonic() + 2.0  # 4 announcement periods
+            while time.monotonic() < deadline and "ballscrew_sim" not in seen:
+                time.sleep(0.1)
+                seen = {n for n, _ in probe.get_node_names_and_namespaces()}
+            assert "ballscrew_sim" not in seen, refused.value
+            probe.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=ctx)

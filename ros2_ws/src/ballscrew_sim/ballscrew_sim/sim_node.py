@@ -62,6 +62,15 @@ class SimNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
+        try:
+            self._start()
+        except BaseException:
+            # a node that refuses to start leaves nothing on the graph (its participant
+            # would otherwise announce it for as long as the exception is referenced)
+            self.destroy_node()
+            raise
+
+    def _start(self) -> None:
         for name, (default, desc) in NODE_PARAMS.items():
             if name == "stream_depth":
                 default = stream_depth_default()  # shallow in the composed stage

@@ -78,6 +78,15 @@ class ControllerNode(Node):
         the parameter, which is read-only)."""
         overrides = [] if time_mode is None else [rclpy.Parameter("time_mode", value=time_mode)]
         super().__init__(NODE_NAME, parameter_overrides=overrides)
+        try:
+            self._start()
+        except BaseException:
+            # a node that refuses to start leaves nothing on the graph (its participant
+            # would otherwise announce it for as long as the exception is referenced)
+            self.destroy_node()
+            raise
+
+    def _start(self) -> None:
         for name, (default, desc, rng) in PARAMS.items():
             if name == "stream_depth":
                 default = stream_depth_default()  # shallow in the composed stage
