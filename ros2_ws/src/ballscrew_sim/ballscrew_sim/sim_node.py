@@ -22,7 +22,7 @@ import time
 
 from builtin_interfaces.msg import Time
 from nctf_common import cdr, intra_process
-from nctf_common.node_main import run_node
+from nctf_common.node_main import run_node, start_or_destroy
 from nctf_common.qos import (
     TIME_MODES,
     control_loop_qos,
@@ -62,13 +62,7 @@ class SimNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        try:
-            self._start()
-        except BaseException:
-            # a node that refuses to start leaves nothing on the graph (its participant
-            # would otherwise announce it for as long as the exception is referenced)
-            self.destroy_node()
-            raise
+        start_or_destroy(self, self._start)
 
     def _start(self) -> None:
         for name, (default, desc) in NODE_PARAMS.items():

@@ -14,6 +14,17 @@ from rclpy.signals import SignalHandlerOptions
 from . import intra_process
 
 
+def start_or_destroy(node, start: Callable[[], None]) -> None:
+    """Run a node's start-up after its Node.__init__; if it raises, destroy the node
+    first. A node that refuses to start must leave nothing on the graph: its participant
+    would otherwise go on announcing it for as long as the exception is referenced."""
+    try:
+        start()
+    except BaseException:
+        node.destroy_node()
+        raise
+
+
 def run_node(make_node: Callable[[], object], make_executor: Callable[[], Executor],
              args=None, spin_once_loop: bool = False,
              run_first: Callable[[Executor, object, threading.Event], None] | None = None

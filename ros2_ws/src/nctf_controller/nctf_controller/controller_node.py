@@ -19,7 +19,7 @@ import time
 import numpy as np
 import rclpy
 from nctf_common import cdr, intra_process
-from nctf_common.node_main import run_node
+from nctf_common.node_main import run_node, start_or_destroy
 from nctf_common.qos import (
     TIME_MODES,
     control_loop_qos,
@@ -78,13 +78,7 @@ class ControllerNode(Node):
         the parameter, which is read-only)."""
         overrides = [] if time_mode is None else [rclpy.Parameter("time_mode", value=time_mode)]
         super().__init__(NODE_NAME, parameter_overrides=overrides)
-        try:
-            self._start()
-        except BaseException:
-            # a node that refuses to start leaves nothing on the graph (its participant
-            # would otherwise announce it for as long as the exception is referenced)
-            self.destroy_node()
-            raise
+        start_or_destroy(self, self._start)
 
     def _start(self) -> None:
         for name, (default, desc, rng) in PARAMS.items():
