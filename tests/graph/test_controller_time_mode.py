@@ -147,3 +147,12 @@ def test_simulator_counts_resets_and_friction_changes_in_stage_state():
         node._publish_sample()
     k0 = seen[0][0]
     assert seen == [(k0, 0), (k0, 0), (k0 + 1, 1), (k0 + 2, 2), (k0 + 2, 2)], seen
+
+
+def test_each_of_the_loops_warnings_is_logged_on_its_own_node_logger_call():
+    # rclpy keys a throttle to the line that logs: missed samples (throttled) then a
+    # restarted simulator (not throttled) must both be logged, not raise in the callback
+    with in_process_node(ControllerNode, mode_args("realtime")) as node:
+        for k in (100, 101, 105, 3, 4):  # 102-104 missed, then a new simulator
+            node._on_state(stage_state(0, 0, k, 5e-3, 0, 0.0, False, False, ""))
+        assert node.loop.missed_samples == 3 and node.loop.last_k == 4

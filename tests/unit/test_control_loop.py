@@ -24,10 +24,10 @@ class Log:
     def info(self, msg: str) -> None:
         self.lines.append(("info", msg))
 
-    def warn(self, msg: str, throttle_s: float = 0.0) -> None:
+    def warn(self, msg: str, *, throttle_duration_sec: float | None = None) -> None:
         self.lines.append(("warn", msg))
 
-    def error(self, msg: str, throttle_s: float = 0.0) -> None:
+    def error(self, msg: str, *, throttle_duration_sec: float | None = None) -> None:
         self.lines.append(("error", msg))
 
 

@@ -60,6 +60,9 @@ NODE_NAME = "ballscrew_sim"
 class SimNode(Node):
     """Wiring only: topics, parameters and services around a BallscrewPlant."""
 
+    sample_period_s = SAMPLE_PERIOD_S
+    """The graph's period: `sample_period_s` is read-only and refused unless it is this."""
+
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         start_or_destroy(self, self._start)
@@ -129,10 +132,6 @@ class SimNode(Node):
         return self.core.plant
 
     @property
-    def sample_period_s(self) -> float:
-        return self.plant.params.sample_period_s
-
-    @property
     def k(self) -> int:
         """The global sample index (the core's)."""
         return self.core.k
@@ -168,7 +167,7 @@ class SimNode(Node):
         """stage/state first (the controller waits for it), then the rest; after a plant
         failure no stage/truth (StageCore.sample)."""
         k = self.k
-        sec, nsec = cdr.sec_nsec(k * self.plant.params.sample_period_s)
+        sec, nsec = cdr.sec_nsec(k * self.sample_period_s)
         s, values = self.core.sample()
         self.pub_state.publish(cdr.stage_state(sec, nsec, k, *values, self.core.resets))
         self._sent_wall = time.perf_counter()
@@ -191,7 +190,7 @@ class SimNode(Node):
         m.late_commands, m.missing_commands, m.watchdog_trips = st.late, st.missing, st.watchdog
         m.max_command_latency_s, m.mean_command_latency_s = st.latency_max_s, st.mean_latency_s
         dt = now - wall0
-        m.real_time_factor = (k - k0) * self.plant.params.sample_period_s / dt if dt > 0 else 0.0
+        m.real_time_factor = (k - k0) * self.sample_period_s / dt if dt > 0 else 0.0
         self._stats_wall = (now, k)
         self.pub_timing.publish(m)
 
@@ -235,7 +234,7 @@ class SimNode(Node):
                     f"lockstep: no command for sample {self.k} after {waited:.1f} s; "
                     "holding and resending", throttle_duration_sec=5.0)
                 self._publish_sample()
-                sec, nsec = cdr.sec_nsec(self.k * self.plant.params.sample_period_s)
+                sec, nsec = cdr.sec_nsec(self.k * self.sample_period_s)
                 self._publish_timing(Time(sec=sec, nanosec=nsec), self.k)
 
     def realtime_tick(self) -> None:

@@ -24,13 +24,15 @@ from .stage import ControlSetup
 
 
 class LoopLog(Protocol):
-    """Where the loop reports what happened (the node's logger, throttled there)."""
+    """Where the loop reports what happened: the node's rclpy logger, called from the loop
+    itself (rclpy keys a message's throttle to the line that logs it, so an adapter in
+    between would give every message one call site and one throttle)."""
 
     def info(self, msg: str) -> None: ...
 
-    def warn(self, msg: str, throttle_s: float = 0.0) -> None: ...
+    def warn(self, msg: str, *, throttle_duration_sec: float | None = None) -> None: ...
 
-    def error(self, msg: str, throttle_s: float = 0.0) -> None: ...
+    def error(self, msg: str, *, throttle_duration_sec: float | None = None) -> None: ...
 
 
 class Answer(NamedTuple):
@@ -115,7 +117,7 @@ class ControlLoop:
         try:
             u = self.core.step(x, ref, periods)
         except ValueError as exc:
-            self.log.error(f"sample {k}: {exc}; commanding 0 A", throttle_s=1.0)
+            self.log.error(f"sample {k}: {exc}; commanding 0 A", throttle_duration_sec=1.0)
             u = 0.0
         self.last_k, self.last_cmd, self.last_resets, self._last_ref = k, u, resets, ref
         if run is not None:
@@ -136,7 +138,8 @@ class ControlLoop:
         (and ends if they complete it)."""
         self.missed_samples += n
         self.log.warn(f"missed {n} stage sample(s) ({self.missed_samples} since "
-                      "start-up): realtime, the controller fell behind", throttle_s=5.0)
+                      "start-up): realtime, the controller fell behind",
+                      throttle_duration_sec=5.0)
         run = self.runs.run
         if run is not None:
             run.hold(n)

@@ -54,22 +54,6 @@ def _fields(msg) -> tuple:
                  for n in msg.get_fields_and_field_types() for v in [getattr(msg, n)])
 
 
-class _Log:
-    """The node's logger as control_loop.LoopLog (throttling is rclpy's)."""
-
-    def __init__(self, logger) -> None:
-        self._logger = logger
-
-    def info(self, msg: str) -> None:
-        self._logger.info(msg)
-
-    def warn(self, msg: str, throttle_s: float = 0.0) -> None:
-        self._logger.warn(msg, throttle_duration_sec=throttle_s)
-
-    def error(self, msg: str, throttle_s: float = 0.0) -> None:
-        self._logger.error(msg, throttle_duration_sec=throttle_s)
-
-
 class ControllerNode(Node):
     """Wiring only: the per-sample work is ControlLoop.on_sample."""
 
@@ -94,7 +78,7 @@ class ControllerNode(Node):
         if time_mode not in TIME_MODES:
             raise ValueError(f"time_mode {time_mode!r}: expected {' or '.join(TIME_MODES)}")
         self.loop = ControlLoop(ControllerCore(SAMPLE_PERIOD_S, float(self.cfg["u_max_a"])),
-                                _Log(self.get_logger()))
+                                self.get_logger())
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.last_sample_wall = time.monotonic()
         self._armed_wall = self.last_sample_wall

@@ -349,7 +349,7 @@ class TunerNode(Node):
         pts, zps = [], []
         for i, w in enumerate(wts):
             zp = zeta_prac(w / T, self.kpu, ol.alpha, ol.K)
-            zmax = rq.finite("zeta_max", rq.or_default(req.zeta_max, 5.0 * zp), 0.0, 1e6)
+            zmax = rq.given(req, "zeta_max", 5.0 * zp, 0.0, 1e6)
             self._progress("check_stability_limit", f"omega_n T = {w}", i / len(wts))
             pts.append(ex.stability_limit_search(
                 self.stage, ol.nct, ol.K, w, 0.5 * zp, zmax, trial.step_m,
