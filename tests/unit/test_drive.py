@@ -137,3 +137,13 @@ def test_command_stats_mean_and_max_latency():
         s.add_latency(lat)
     assert s.latency_n == 3 and s.latency_max_s == 3e-4
     assert s.mean_latency_s == pytest.approx(2e-4)
+
+
+def test_the_timing_report_gives_the_stage_time_run_per_wall_second_since_the_last():
+    s = CommandStats(rate_mark=(100.0, 0))
+    s.late = 2
+    first = s.timing_fields(5000, 102.0, 2e-4)  # 1 s of stage time in 2 s of wall time
+    assert first["real_time_factor"] == pytest.approx(0.5)
+    assert first["samples"] == 5000 and first["late_commands"] == 2
+    assert s.timing_fields(15000, 103.0, 2e-4)["real_time_factor"] == pytest.approx(2.0)
+    assert s.timing_fields(15000, 103.0, 2e-4)["real_time_factor"] == 0.0  # no wall time

@@ -40,6 +40,8 @@ class CommandStats:
     latency_sum_s: float = 0.0
     latency_max_s: float = 0.0
     latency_n: int = 0
+    rate_mark: tuple[float, int] = (0.0, 0)
+    """(wall time s, sample index) of the last report: the real-time factor since it."""
 
     def add_latency(self, latency_s: float) -> None:
         """A command taken `latency_s` after its sample was published."""
@@ -50,6 +52,19 @@ class CommandStats:
     @property
     def mean_latency_s(self) -> float:
         return self.latency_sum_s / self.latency_n if self.latency_n else 0.0
+
+    def timing_fields(self, k: int, wall_s: float, sample_period_s: float
+                      ) -> dict[str, int | float]:
+        """The fields of a stage/timing message (nctf_msgs/TimingStats) at sample k and
+        wall time wall_s: the counts, and the stage time run per wall second since the
+        last report (the real-time factor)."""
+        wall0, k0 = self.rate_mark
+        self.rate_mark = (wall_s, k)
+        dt = wall_s - wall0
+        return {"samples": k, "late_commands": self.late, "missing_commands": self.missing,
+                "watchdog_trips": self.watchdog, "max_command_latency_s": self.latency_max_s,
+                "mean_command_latency_s": self.mean_latency_s,
+                "real_time_factor": (k - k0) * sample_period_s / dt if dt > 0 else 0.0}
 
 
 class Tick(NamedTuple):
@@ -105,6 +120,17 @@ class RealtimeDrive:
         tripped = self.since_fresh == limit
         current = 0.0 if self.since_fresh >= limit else self._current_a
         return Tick(current, cmd is None or cmd[0] != k, stream, without, tripped)
+
+    def stream_text(self, tick: Tick) -> str:
+        """The log line of a tick whose `stream` started or resumed."""
+        return (f"commands {tick.stream}: answering sample {self.last_answering}, taken at "
+                f"tick {self.taken_at_tick} after {tick.without_ticks} ticks without")
+
+    def trip_text(self, k: int) -> str:
+        """The log line of a watchdog trip at tick k+1."""
+        return (f"watchdog: no command for {self.watchdog_samples} samples, current set to "
+                f"0 A at tick {k + 1} (last command, answering sample "
+                f"{self.last_answering}, taken at tick {self.taken_at_tick})")
 
 
 class LockstepHold:

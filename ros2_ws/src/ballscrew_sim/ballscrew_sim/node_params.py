@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from nctf_common.streams import STREAM_DEPTH
 
 from .params import StageParams, flat_params, friction_condition, from_flat
-from .stage_core import trial_plant
+from .stage_core import STAGE_PARAM_NAMES, trial_plant
 
 NODE_PARAMS: dict[str, tuple[object, str]] = {
     "time_mode": ("lockstep", "lockstep (deterministic) or realtime (5 kHz wall clock)"),
@@ -39,11 +39,20 @@ READ_ONLY = ("time_mode", "stream_depth", "sample_period_s")
 COUNT_PARAMS = ("watchdog_samples", "clock_every", "stats_every", "truth_every")
 """Counts in samples, >= 1; read per sample from attributes, refreshed on a change."""
 
-STAGE_PARAM_NAMES = frozenset(flat_params(StageParams()))
-"""The stage parameters' names (dotted, SI)."""
+STAGE_PARAMS: dict[str, tuple[object, str]] = {
+    name: (value, "stage parameter, SI (see ballscrew_sim/params.py); next reset")
+    for name, value in flat_params(StageParams()).items()}
+"""name -> (default, description) of the stage parameters (dotted, SI)."""
 
-REBUILDS_PLANT = frozenset({"seed", "warm_up_energy_j", "friction_condition"})
-"""Node parameters that, like every stage parameter, need a new plant at the next reset."""
+
+def check_sample_period(sample_period_s: object, graph_period_s: float) -> None:
+    """Raise ValueError (the reason) unless the stage runs at the graph's fixed period:
+    the controller and the tuner run at it (the in-process core takes any)."""
+    if sample_period_s != graph_period_s:
+        raise ValueError(
+            f"sample_period_s {sample_period_s!r} s: the controller and the tuner run at "
+            f"{graph_period_s} s (5 kHz); the graph's period is fixed (the in-process core "
+            "takes any)")
 
 
 def check_changes(changes: Mapping[str, object], stage_values: Mapping[str, float]) -> None:

@@ -2,15 +2,15 @@
 
 Publishes stage/state and stage/truth every sample, /clock (decimated) and
 stage/timing; takes stage/current_command; serves stage/reset, release, run_until and
-set_friction. The node only wires: the stage itself is ballscrew_sim.stage_core (plant,
-sample index, reset count, numerical trip), which current each sample applies is
-ballscrew_sim.drive (lockstep: sample k waits for the command answering k, resent
-after `lockstep_resend_s`, held between the tuner's runs; realtime: one sample of
-computation delay, zero-order hold, watchdog), the realtime tick loop is
-ballscrew_sim.realtime_loop and the parameters' checks ballscrew_sim.node_params.
+set_friction. The node only wires, without ROS the modules beside it are:
+- stage_core: the plant, the sample index, the reset count, the numerical trip;
+- drive: which current each sample applies (lockstep: sample k waits for the command
+  answering k, resent after `lockstep_resend_s`; realtime: one sample of computation
+  delay, zero-order hold, watchdog) and the command statistics;
+- stage_services: what the services do (the lockstep hold between the tuner's runs);
+- realtime_loop: the 5 kHz tick loop; node_params: the parameters and their checks.
 Physical parameters take effect at the next reset. The per-sample messages are packed
-straight into CDR bytes and commands are taken as raw CDR (nctf_common.cdr, shared with
-the controller).
+straight into CDR bytes and commands are taken as raw CDR (nctf_common.cdr).
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ import time
 from builtin_interfaces.msg import Time
 from nctf_common import cdr, intra_process
 from nctf_common.node_main import run_node, start_or_destroy
+from nctf_common.parameters import declare_parameters
 from nctf_common.qos import (
-    TIME_MODES,
     control_loop_qos,
     service_qos,
     stream_depth_default,
@@ -33,7 +33,7 @@ from nctf_common.qos import (
 from nctf_common.timing import SAMPLE_PERIOD_S
 from nctf_msgs.msg import CurrentCommand, StageState, StageTruth, TimingStats
 from nctf_msgs.srv import ResetStage, RunUntil, SetFrictionCondition
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -41,18 +41,18 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
-from .drive import CommandStats, LockstepHold, RealtimeDrive
+from .drive import CommandStats, RealtimeDrive
 from .node_params import (
     COUNT_PARAMS,
     NODE_PARAMS,
     READ_ONLY,
-    REBUILDS_PLANT,
-    STAGE_PARAM_NAMES,
+    STAGE_PARAMS,
     check_changes,
+    check_sample_period,
 )
-from .params import StageParams, flat_params
 from .realtime_loop import spin_realtime
-from .stage_core import StageCore
+from .stage_core import STAGE_PARAM_NAMES, StageCore
+from .stage_services import Answer, StageServices
 
 NODE_NAME = "ballscrew_sim"
 
@@ -68,25 +68,12 @@ class SimNode(Node):
         start_or_destroy(self, self._start)
 
     def _start(self) -> None:
-        for name, (default, desc) in NODE_PARAMS.items():
-            if name == "stream_depth":
-                default = stream_depth_default()  # shallow in the composed stage
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=desc, read_only=name in READ_ONLY))
-        for name, value in flat_params(StageParams()).items():
-            self.declare_parameter(name, value, ParameterDescriptor(
-                description="stage parameter, SI (see ballscrew_sim/params.py); next reset",
-                read_only=name in READ_ONLY))
-        if self.get_parameter("sample_period_s").value != SAMPLE_PERIOD_S:
-            raise ValueError(
-                f"sample_period_s {self.get_parameter('sample_period_s').value!r} s: the "
-                f"controller and the tuner run at {SAMPLE_PERIOD_S} s (5 kHz); the graph's "
-                "period is fixed (the in-process core takes any)")
-        self.cfg = {name: self.get_parameter(name).value for name in NODE_PARAMS}
+        values = declare_parameters(self, NODE_PARAMS | STAGE_PARAMS, READ_ONLY,
+                                    {"stream_depth": stream_depth_default()})
+        check_sample_period(values["sample_period_s"], SAMPLE_PERIOD_S)
+        self.cfg = {name: values[name] for name in NODE_PARAMS}
         self.add_on_set_parameters_callback(self._on_set_parameters)
         mode = self.cfg["time_mode"]
-        if mode not in TIME_MODES:
-            raise ValueError(f"time_mode {mode!r}: expected {' or '.join(TIME_MODES)}")
         self.lockstep = mode == "lockstep"
 
         stream = stream_qos(self.cfg["stream_depth"])
@@ -98,25 +85,24 @@ class SimNode(Node):
         self.pub_timing = intra_process.publisher(self, TimingStats, "stage/timing", 10)
         intra_process.subscription(self, CurrentCommand, "stage/current_command",
                                    self._on_command, control_loop_qos(mode))
-        self.create_service(ResetStage, "stage/reset", self._on_reset,
-                            qos_profile=service_qos())
-        self.create_service(Trigger, "stage/release", self._on_release,
-                            qos_profile=service_qos())
-        self.create_service(RunUntil, "stage/run_until", self._on_run_until,
-                            qos_profile=service_qos())
-        self.create_service(SetFrictionCondition, "stage/set_friction", self._on_friction,
-                            qos_profile=service_qos())
+        for srv_type, name, handler in (
+                (ResetStage, "stage/reset", self._on_reset),
+                (Trigger, "stage/release", self._on_release),
+                (RunUntil, "stage/run_until", self._on_run_until),
+                (SetFrictionCondition, "stage/set_friction", self._on_friction)):
+            self.create_service(srv_type, name, handler, qos_profile=service_qos())
 
         self._lock = threading.Lock()
-        self.hold = LockstepHold()
         self.core = StageCore(
             self._stage_values, seed=int(self.cfg["seed"]),
             warm_up_energy_j=float(self.cfg["warm_up_energy_j"]),
             condition=str(self.cfg["friction_condition"]),
             initial_position_m=float(self.cfg["initial_position_m"]))
+        self.stage_services = StageServices(self.core, self.lockstep)
+        self.hold = self.stage_services.hold
         self.stats = CommandStats()
         self._sent_wall = time.perf_counter()
-        self._stats_wall = (time.perf_counter(), 0)
+        self.stats.rate_mark = (time.perf_counter(), 0)
         self.drive = RealtimeDrive(int(self.cfg["watchdog_samples"]))
         self._refresh_counts()
         self.get_logger().info(
@@ -148,11 +134,7 @@ class SimNode(Node):
             return SetParametersResult(successful=False, reason=str(exc) or repr(exc))
         self.cfg.update({k: v for k, v in changes.items() if k in NODE_PARAMS})
         self._refresh_counts()
-        self.core.seed = int(self.cfg["seed"])
-        self.core.warm_up_energy_j = float(self.cfg["warm_up_energy_j"])
-        if STAGE_PARAM_NAMES & changes.keys() or REBUILDS_PLANT & changes.keys():
-            condition = changes.get("friction_condition")
-            self.core.parameters_changed(None if condition is None else str(condition))
+        self.core.node_parameters_set(changes)
         return SetParametersResult(successful=True)
 
     def _refresh_counts(self) -> None:
@@ -177,21 +159,16 @@ class SimNode(Node):
         if k % self._clock_every == 0:
             self.pub_clock.publish(Clock(clock=Time(sec=sec, nanosec=nsec)))
         if k % self._stats_every == 0:
-            self._publish_timing(Time(sec=sec, nanosec=nsec), k)
+            self._publish_timing(k)
 
-    def _publish_timing(self, stamp: Time, k: int) -> None:
-        wall0, k0 = self._stats_wall
-        now = time.perf_counter()
+    def _publish_timing(self, k: int) -> None:
         m = TimingStats()
-        m.header.stamp = stamp
+        sec, nsec = cdr.sec_nsec(k * self.sample_period_s)
+        m.header.stamp = Time(sec=sec, nanosec=nsec)
         m.time_mode = "lockstep" if self.lockstep else "realtime"
-        m.samples = k
-        st = self.stats
-        m.late_commands, m.missing_commands, m.watchdog_trips = st.late, st.missing, st.watchdog
-        m.max_command_latency_s, m.mean_command_latency_s = st.latency_max_s, st.mean_latency_s
-        dt = now - wall0
-        m.real_time_factor = (k - k0) * self.sample_period_s / dt if dt > 0 else 0.0
-        self._stats_wall = (now, k)
+        for name, value in self.stats.timing_fields(k, time.perf_counter(),
+                                                    self.sample_period_s).items():
+            setattr(m, name, value)
         self.pub_timing.publish(m)
 
     # -- commands ---------------------------------------------------------------------
@@ -234,8 +211,7 @@ class SimNode(Node):
                     f"lockstep: no command for sample {self.k} after {waited:.1f} s; "
                     "holding and resending", throttle_duration_sec=5.0)
                 self._publish_sample()
-                sec, nsec = cdr.sec_nsec(self.k * self.sample_period_s)
-                self._publish_timing(Time(sec=sec, nanosec=nsec), self.k)
+                self._publish_timing(self.k)
 
     def realtime_tick(self) -> None:
         """One 5 kHz tick: apply the command answering the last published sample (or hold
@@ -243,18 +219,12 @@ class SimNode(Node):
         next sample."""
         with self._lock:
             tick = self.drive.tick(self.k)
-            d = self.drive
             if tick.stream:
-                self.get_logger().info(
-                    f"commands {tick.stream}: answering sample {d.last_answering}, taken at "
-                    f"tick {d.taken_at_tick} after {tick.without_ticks} ticks without")
+                self.get_logger().info(self.drive.stream_text(tick))
             self.stats.missing += tick.missing
             if tick.tripped:
                 self.stats.watchdog += 1
-                self.get_logger().error(
-                    f"watchdog: no command for {d.watchdog_samples} samples, current set to "
-                    f"0 A at tick {self.k + 1} (last command, answering sample "
-                    f"{d.last_answering}, taken at tick {d.taken_at_tick})")
+                self.get_logger().error(self.drive.trip_text(self.k))
             self._advance(tick.current_a)
 
     def _advance(self, current_a: float) -> None:
@@ -268,76 +238,44 @@ class SimNode(Node):
             self.get_logger().error(failure)
         self._publish_sample()
 
-    # -- services ---------------------------------------------------------------------
+    # -- services (what they do: StageServices) -----------------------------------------
+    def _answer(self, answer: Answer, res):
+        """Fill a response from a StageServices answer (under the lock) and publish the
+        sample the stage waits at if it runs on."""
+        if answer.publish:
+            self._publish_sample()
+        res.success, res.message = answer.success, answer.message
+        return res
+
     def _on_reset(self, req: ResetStage.Request, res: ResetStage.Response):
         with self._lock:
-            x0 = req.position_m
-            try:
-                self.core.reset(x0, req.reset_friction_state)
-            except (ValueError, ArithmeticError) as exc:
-                res.success, res.message = False, f"reset refused: {exc or repr(exc)}"
-                return res
-            self.hold.reset(bool(req.hold) and self.lockstep)
+            self._answer(self.stage_services.reset(req.position_m, req.reset_friction_state,
+                                             bool(req.hold)), res)
             res.sample_index = self.k
             res.laser_position_m = self.plant.sample().laser_m
             res.held = self.hold.held
-            res.success = True
-            res.message = f"stage at rest at {x0 * 1e3:.6f} mm, sample {self.k}"
-            if not self.hold.held and self.lockstep:
-                self._publish_sample()
-        self.get_logger().info(res.message + (" (held)" if res.held else ""))
+        if res.success:
+            self.get_logger().info(res.message + (" (held)" if res.held else ""))
         return res
 
     def _on_release(self, _req, res: Trigger.Response):
         with self._lock:
-            if self.core.failed:
-                res.success, res.message = False, f"release refused: {self.core.failed}"
-                return res
-            if not self.hold.release():
-                res.success, res.message = True, "not held"
-                return res
-            self._publish_sample()
-        res.success, res.message = True, f"released at sample {self.k}"
-        return res
+            return self._answer(self.stage_services.release(), res)
 
     def _on_run_until(self, req: RunUntil.Request, res: RunUntil.Response):
         with self._lock:
             res.sample_index = self.k
-            if not self.lockstep:
-                res.success, res.message = False, (
-                    "stage/run_until refused: time_mode is realtime (the wall clock runs "
-                    "the stage); it needs lockstep")
-                return res
-            if self.core.failed:
-                res.success, res.message = False, f"run_until refused: {self.core.failed}"
-                return res
-            until = int(req.until_index)
-            was_held = self.hold.run_until(until, self.k)
-            if was_held is None:  # got there already: a repeat, or nothing to run
-                res.success, res.message = True, f"at sample {self.k}, not before {until}"
-                return res
-            if was_held:
-                self._publish_sample()
-        res.success, res.message = True, f"running from sample {res.sample_index} to {until}"
-        return res
+            return self._answer(self.stage_services.run_until(int(req.until_index)), res)
 
     def _on_friction(self, req: SetFrictionCondition.Request, res):
-        name = req.condition
         values = (req.tfmax_n_m, req.csd_n_m_s_per_rad) if req.override_values else None
         with self._lock:
-            try:
-                params = self.core.set_friction(name, values)
-            except (ValueError, ArithmeticError) as exc:
-                res.success, res.message = False, str(exc) or repr(exc)
-                return res
-            if self.lockstep and not self.hold.held:
-                self._publish_sample()
-        res.success, res.condition = True, name
-        res.tfmax_n_m = params.friction.coulomb_nm
-        res.csd_n_m_s_per_rad = params.viscous_nms_per_rad
-        res.message = (f"friction {name}: Tfmax {res.tfmax_n_m} N m, Csd {res.csd_n_m_s_per_rad}"
-                       + ("; warms up as it runs" if self.plant.warm_up_energy_j > 0.0
-                          else "; held"))
+            answer, params = self.stage_services.set_friction(req.condition, values)
+            self._answer(answer, res)
+        if params is not None:
+            res.condition = req.condition
+            res.tfmax_n_m = params.friction.coulomb_nm
+            res.csd_n_m_s_per_rad = params.viscous_nms_per_rad
         return res
 
 

@@ -19,6 +19,13 @@ from nctf_common import cdr
 from .params import StageParams, condition_warms_up, flat_params, friction_condition, from_flat
 from .plant import FAULT_NUMERICAL, BallscrewPlant, StageSample
 
+STAGE_PARAM_NAMES = frozenset(flat_params(StageParams()))
+"""The stage parameters' names (dotted, SI: ballscrew_sim.params.flat_params)."""
+
+REBUILDS_PLANT = frozenset({"seed", "warm_up_energy_j", "friction_condition"})
+"""The simulator's own parameters that, like every stage parameter, need a new plant at
+the next reset."""
+
 StateValues = tuple[float, int, float, bool, bool, str]
 """stage/state's (laser m, encoder counts, current A, saturated, fault, fault name)."""
 
@@ -164,6 +171,18 @@ class StageCore:
         if condition is not None:
             self.condition, self.friction_values = condition, None
         self.params_dirty = True
+
+    def node_parameters_set(self, changes: Mapping[str, object]) -> None:
+        """The simulator's parameters `changes` (name -> value, checked) were set: the
+        seed, the warm-up and the friction condition among them, and any stage
+        parameter, take effect on a new plant at the next reset."""
+        if "seed" in changes:
+            self.seed = int(changes["seed"])
+        if "warm_up_energy_j" in changes:
+            self.warm_up_energy_j = float(changes["warm_up_energy_j"])
+        if REBUILDS_PLANT & changes.keys() or STAGE_PARAM_NAMES & changes.keys():
+            condition = changes.get("friction_condition")
+            self.parameters_changed(None if condition is None else str(condition))
 
     def _after_reset(self) -> None:
         """The table was put at rest (a reset, or a friction change that rebuilds the

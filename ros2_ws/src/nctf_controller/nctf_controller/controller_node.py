@@ -16,12 +16,11 @@ import os
 import threading
 import time
 
-import numpy as np
 import rclpy
 from nctf_common import cdr, intra_process
 from nctf_common.node_main import run_node, start_or_destroy
+from nctf_common.parameters import declare_parameters
 from nctf_common.qos import (
-    TIME_MODES,
     control_loop_qos,
     service_qos,
     stream_depth_default,
@@ -30,28 +29,22 @@ from nctf_common.qos import (
 from nctf_common.timing import SAMPLE_PERIOD_S
 from nctf_msgs.msg import ControllerState, CurrentCommand, PositionReference, StageState
 from nctf_msgs.srv import GetRun, LoadNct, SetControllerMode, StartRun
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
-from .control_law import IDLE, MODES, NCTF, OPEN_LOOP, P_NCTF, ControllerCore
+from .control_law import IDLE, MODES, NCTF, P_NCTF, ControllerCore
 from .control_loop import ControlLoop
-from .controller_params import PARAMS, READ_ONLY, check_params, nct_from_file, setup_for
+from .controller_params import PARAMS, READ_ONLY, check_params, setup_for
+from .controller_requests import fill_run_reply, loaded_nct, run_spec, set_mode_gains
 from .nct import Nct
-from .runs import RunBook, RunSpec
+from .runs import RunBook
 from .stage import ControlSetup
 
 NODE_NAME = "nctf_controller"
 NO_STAGE_WARN_S = 10.0
 """Wall time after start-up at which a controller that has heard no stage sample says so."""
-
-
-def _fields(msg) -> tuple:
-    """A message's field values, arrays as tuples: equal for equal requests (its CDR
-    bytes are not: the padding is not cleared)."""
-    return tuple((n, tuple(v) if not isinstance(v, (str, bytes, int, float, bool)) else v)
-                 for n in msg.get_fields_and_field_types() for v in [getattr(msg, n)])
 
 
 class ControllerNode(Node):
@@ -65,18 +58,8 @@ class ControllerNode(Node):
         start_or_destroy(self, self._start)
 
     def _start(self) -> None:
-        for name, (default, desc, rng) in PARAMS.items():
-            if name == "stream_depth":
-                default = stream_depth_default()  # shallow in the composed stage
-            d = ParameterDescriptor(description=desc, read_only=name in READ_ONLY)
-            if rng is not None:
-                d.floating_point_range = [
-                    FloatingPointRange(from_value=rng[0], to_value=rng[1], step=0.0)]
-            self.declare_parameter(name, default, d)
-        self.cfg = {n: self.get_parameter(n).value for n in PARAMS}
-        time_mode = self.cfg["time_mode"]
-        if time_mode not in TIME_MODES:
-            raise ValueError(f"time_mode {time_mode!r}: expected {' or '.join(TIME_MODES)}")
+        self.cfg = declare_parameters(self, PARAMS, READ_ONLY,
+                                      {"stream_depth": stream_depth_default()})
         self.loop = ControlLoop(ControllerCore(SAMPLE_PERIOD_S, float(self.cfg["u_max_a"])),
                                 self.get_logger())
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -147,19 +130,7 @@ class ControllerNode(Node):
     # -- runs -------------------------------------------------------------------------
     def _on_start_run(self, req: StartRun.Request, res: StartRun.Response):
         try:
-            nct = self._nct_from(req.nct_error_m, req.nct_rate_m_s, req.nct_alpha_per_s)
-            opts = {"kp": req.kp_a_s_per_m, "ki": req.ki_a_per_m, "antiwindup": req.antiwindup,
-                    "current_a": req.current_a, "duration_s": req.current_duration_s}
-            if req.mode in (P_NCTF, NCTF):
-                opts["nct"] = nct
-            if req.mode == OPEN_LOOP and req.current_duration_s <= 0.0:
-                opts["duration_s"] = math.inf
-            spec = RunSpec(req.run_id, ControlSetup(req.mode, opts),
-                           [int(i) for i in req.reference_index],
-                           [float(r) for r in req.reference_m], int(req.n_samples),
-                           _fields(req)).validate()
-            ControllerCore(SAMPLE_PERIOD_S, self.loop.core.u_max).configure(
-                **spec.setup.kwargs())
+            spec = run_spec(req, self.nct, self.loop.core.u_max)
         except ValueError as exc:
             res.success, res.message = False, f"run refused: {exc}"
             return res
@@ -175,45 +146,15 @@ class ControllerNode(Node):
             run, going, progress = self.runs.lookup(req.run_id)
             # since the last stage sample, or since the run was armed if that is later
             idle_s = time.monotonic() - max(self.last_sample_wall, self._armed_wall)
-        if run is None:
-            res.success = going
-            res.message = (f"running: {progress} samples, last stage sample {idle_s:.2f} s ago"
-                           if going else f"no run {req.run_id!r}")
-            res.samples_done = progress
-            res.since_last_sample_s = idle_s
-            return res
-        rec = run.to_record(SAMPLE_PERIOD_S)
-        res.success, res.done, res.fault = True, True, rec.fault
-        res.samples_done = rec.t_s.size
-        res.message = f"run {req.run_id}: {rec.t_s.size} samples" + (
-            f", {rec.missed_samples} of them missed (held)" if rec.missed_samples else "")
-        res.start_index = run.start_index
-        res.missed_samples = rec.missed_samples
-        res.time_s, res.position_m = rec.t_s.tolist(), rec.laser_m.tolist()
-        res.reference_m, res.command_a = rec.reference_m.tolist(), rec.command_a.tolist()
-        res.current_a = rec.current_a.tolist()
-        res.saturated, res.frozen = rec.saturated.tolist(), rec.frozen.tolist()
-        return res
+        return fill_run_reply(res, req.run_id, run, going, progress, idle_s)
 
     # -- modes, NCT, parameters -------------------------------------------------------
-    def _nct_from(self, e, rate, alpha) -> Nct | None:
-        if len(e) == 0:
-            return self.nct
-        return Nct(np.asarray(e, float), np.asarray(rate, float), float(alpha))
-
     def _on_set_mode(self, req: SetControllerMode.Request, res: SetControllerMode.Response):
         if req.mode not in MODES:
             res.success, res.mode = False, str(self.setup.mode)
             res.message = f"unknown mode {req.mode!r}; valid: {', '.join(MODES)}"
             return res
-        gains = []
-        if req.set_gains:
-            gains = [rclpy.Parameter("kp_a_s_per_m", value=float(req.kp_a_s_per_m)),
-                     rclpy.Parameter("ki_a_per_m", value=float(req.ki_a_per_m)),
-                     rclpy.Parameter("antiwindup", value=bool(req.antiwindup)),
-                     rclpy.Parameter("pid.p", value=float(req.pid_kp_a_per_m)),
-                     rclpy.Parameter("pid.i", value=float(req.pid_ki_a_per_m_s)),
-                     rclpy.Parameter("pid.d", value=float(req.pid_kd_a_s_per_m))]
+        gains = [rclpy.Parameter(n, value=v) for n, v in set_mode_gains(req).items()]
         with self._lock:
             if self.runs.busy and (req.mode != IDLE or req.set_gains):
                 res.success, res.mode = False, str(self.setup.mode)
@@ -245,14 +186,7 @@ class ControllerNode(Node):
 
     def _on_load_nct(self, req: LoadNct.Request, res: LoadNct.Response):
         try:
-            if len(req.error_m):
-                e = np.r_[0.0, np.asarray(req.error_m, float)]
-                r = np.r_[0.0, np.asarray(req.error_rate_m_s, float)]
-                nct = Nct(e, r, float(req.alpha_per_s))
-            elif req.file:
-                nct = nct_from_file(req.file)
-            else:
-                raise ValueError("give the NCT points or a file")
+            nct = loaded_nct(req)
         except (ValueError, TypeError) as exc:
             res.success, res.message = False, f"NCT refused: {exc}"
             return res
