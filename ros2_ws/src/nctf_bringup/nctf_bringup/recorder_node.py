@@ -25,6 +25,7 @@ from typing import Any
 
 from nctf_common import intra_process
 from nctf_common.node_main import run_node
+from nctf_common.parameters import declare_parameters
 from nctf_common.qos import service_qos
 from nctf_msgs.srv import StartRecording, StopRecording
 from rclpy.executors import SingleThreadedExecutor
@@ -70,8 +71,7 @@ class RecorderNode(Node):
 
     def __init__(self, node_name: str = "recorder") -> None:
         super().__init__(node_name)
-        for name, (default, text) in _PARAMS.items():
-            self.declare_parameter(name, default, _descriptor(text))
+        declare_parameters(self, _PARAMS)
         self._specs: dict[str, TopicSpec] = dict(DEFAULT_TOPICS)
         self._subs: dict[str, Any] = {}
         self.recording: Recording | None = None
@@ -310,12 +310,6 @@ class RecorderNode(Node):
 def _same_bag(a: str, b: str) -> bool:
     """True if the two paths name the same bag folder."""
     return Path(a).resolve() == Path(b).resolve()
-
-
-def _descriptor(text: str) -> Any:
-    from rcl_interfaces.msg import ParameterDescriptor
-
-    return ParameterDescriptor(description=text)
 
 
 def main(argv: list[str] | None = None) -> int:

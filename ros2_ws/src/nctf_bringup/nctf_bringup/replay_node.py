@@ -20,7 +20,7 @@ from typing import Any
 
 import rclpy
 import yaml
-from rcl_interfaces.msg import ParameterDescriptor
+from nctf_common.parameters import declare_parameters
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
@@ -78,8 +78,7 @@ class ReplayNode(Node):
 
     def __init__(self) -> None:
         super().__init__("replay")
-        for name, (default, text) in _PARAMS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text))
+        declare_parameters(self, _PARAMS)
         self.bag = BagReader(self.get_parameter("bag").value)
         for p in self.bag.problems:
             self.get_logger().warning(p)
