@@ -22,13 +22,8 @@ import math
 import sys
 from pathlib import Path
 
-_REPO = Path(__file__).resolve().parents[1]
-for _p in ("ros2_ws/src/nctf_bringup", "ros2_ws/src/nctf_controller"):
-    if str(_REPO / _p) not in sys.path:
-        sys.path.insert(0, str(_REPO / _p))
-
-from nctf_bringup.bag.extract import experiment_table  # noqa: E402
-from nctf_bringup.bag.reader import BagError, BagReader  # noqa: E402
+from nctf_bringup.bag.extract import experiment_table
+from nctf_bringup.bag.reader import BagError, BagReader
 
 
 def _nm(v: object) -> str:

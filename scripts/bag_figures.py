@@ -6,13 +6,8 @@ tree: nctf_bringup.bag_figures.
 """
 
 import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-for pkg in ("nctf_bringup", "nctf_controller"):
-    sys.path.insert(0, str(ROOT / "ros2_ws/src" / pkg))
-
-from nctf_bringup.bag_figures import main  # noqa: E402
+from nctf_bringup.bag_figures import main
 
 if __name__ == "__main__":
     sys.exit(main())

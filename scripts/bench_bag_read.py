@@ -27,10 +27,6 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-for _p in ("ros2_ws/src/nctf_bringup", "ros2_ws/src/nctf_controller",
-           "ros2_ws/src/nctf_common"):
-    if str(REPO / _p) not in sys.path:
-        sys.path.insert(0, str(REPO / _p))
 
 T = 0.2e-3
 N_SAMPLES = 425_000

@@ -3,7 +3,7 @@
 
     source scripts/env.sh && python scripts/bench_bag_write.py [--samples N] [--repeat R]
 
-The message mix is the graph's: real CDR of every project type from tests/bag_fixtures
+The message mix is the graph's: real CDR of every project type from nctf_bringup.bag.synthetic
 (four per-sample topics at 5 kHz, /clock, markers, ...), fed in log-time order to
 ``nctf_bringup.bag.recording.Recording.receive`` as the recorder node does. Time is
 ``time.process_time`` (CPU of this process, all threads; less affected by other load
@@ -31,17 +31,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-REPO = Path(__file__).resolve().parents[1]
-for _p in ("ros2_ws/src/nctf_bringup", "ros2_ws/src/nctf_controller", "tests"):
-    sys.path.insert(0, str(REPO / _p))
-
 
 def messages(samples: int, tmp: Path) -> tuple[dict[str, tuple[str, bool]],
                                                list[tuple[str, bytes]]]:
     """({topic: (type, sim_stamped)}, [(topic, cdr)] in log-time order)."""
-    from bag_fixtures import write_step_bag
     from nctf_bringup.bag.reader import BagReader
     from nctf_bringup.bag.recording import DEFAULT_TOPICS
+    from nctf_bringup.bag.synthetic import write_step_bag
 
     src = tmp / "src"
     write_step_bag(src, n=samples)

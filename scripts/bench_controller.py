@@ -12,14 +12,10 @@ from __future__ import annotations
 import math
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "ros2_ws/src/nctf_controller"))
-
-from nctf_controller.control_law import ControllerCore  # noqa: E402
-from nctf_controller.nct import Nct  # noqa: E402
+from nctf_controller.control_law import ControllerCore
+from nctf_controller.nct import Nct
 
 T = 2e-4
 

@@ -10,16 +10,11 @@ run that triggers numba's compilation.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "ros2_ws/src/ballscrew_sim"))
-
-from ballscrew_sim.dynamics import drive_sample  # noqa: E402
-from ballscrew_sim.params import StageParams  # noqa: E402
-from ballscrew_sim.plant import BallscrewPlant  # noqa: E402
+from ballscrew_sim.dynamics import drive_sample
+from ballscrew_sim.params import StageParams
+from ballscrew_sim.plant import BallscrewPlant
 
 
 def current_profile(k: int) -> float:

@@ -5,7 +5,7 @@
 
 1. writer core alone (nctf_bringup.bag.writer.BagWriter, pre-serialized messages of the
    graph's 5 kHz mix): messages/s and bytes per stage second, zstd and lz4;
-2. the recorder node fed over DDS by tests/bag_publisher.py (a separate process with the
+2. the recorder node fed over DDS by nctf_bringup.synthetic_graph (a separate process with the
    graph's topics), once as fast as the publisher can go and once paced at 5 kHz:
    messages/s through DDS into the bag, the recorder's lag behind the publisher, and
    the messages lost (published minus recorded, per topic).
@@ -27,15 +27,13 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-for _p in ("ros2_ws/src/nctf_bringup", "ros2_ws/src/nctf_controller", "tests"):
-    sys.path.insert(0, str(REPO / _p))
 
 T = 0.2e-3
 
 
 def bench_writer(samples: int, tmp: Path) -> None:
-    from bag_fixtures import write_step_bag  # builds real CDR of every project type
     from nctf_bringup.bag.reader import BagReader
+    from nctf_bringup.bag.synthetic import write_step_bag  # builds real CDR of every project type
     from nctf_bringup.bag.writer import BagWriter
 
     src = tmp / "src"
@@ -85,8 +83,8 @@ def bench_node(samples: int, rate: float, domain: int, tmp: Path) -> None:
     rec = _start([str(lib / "recorder_node")], env, tmp / f"rec_{int(rate)}.log")
     try:
         out = subprocess.run(
-            ["timeout", "-s", "KILL", "200", sys.executable, str(REPO / "tests" /
-             "bag_publisher.py"), "--samples", str(samples), "--rate", str(rate),
+            ["timeout", "-s", "KILL", "200", sys.executable, "-m",
+             "nctf_bringup.synthetic_graph", "--samples", str(samples), "--rate", str(rate),
              "--record", str(bag), "--timeout", "180"],
             env=env, capture_output=True, text=True, timeout=210, start_new_session=True)
     finally:

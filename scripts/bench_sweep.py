@@ -22,13 +22,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-for pkg in ("ballscrew_sim", "nctf_controller", "nctf_bringup"):
-    sys.path.insert(0, str(ROOT / "ros2_ws/src" / pkg))
-
-from nctf_bringup.sweeps import read_sweep_file, run_sweep, section6_sweep  # noqa: E402
-from nctf_bringup.sweeps.runner import sweep_client  # noqa: E402
-from nctf_controller.studies import StudyConfig  # noqa: E402
+from nctf_bringup.sweeps import read_sweep_file, run_sweep, section6_sweep
+from nctf_bringup.sweeps.runner import sweep_client
+from nctf_controller.studies import StudyConfig
 
 
 def _warm() -> None:

@@ -5,7 +5,7 @@ different sets of topics, against no subscription and against no view at all.
 One graph (the stage, lockstep, NCTF mode holding position, as scripts/bench_graph.py;
 the composed stage process by default, --separate for simulator and controller
 processes) with foxglove_view, and one WebSocket client
-(tests/foxglove_client.py, the `websockets` package, in a thread of this process, as a
+(nctf_bringup.foxglove_client, the `websockets` package, in a thread of this process, as a
 browser on the same machine would be). The client cycles through topic sets, one window
 of ``--window`` seconds each, ``--cycles`` times, so that load from elsewhere on a
 shared machine spreads over every set alike; each window's rate is the simulator's
@@ -29,14 +29,11 @@ import threading
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-
-import rclpy  # noqa: E402
-from foxglove_client import FoxgloveClient, view_key, view_url  # noqa: E402
-from graph_helpers import Graph  # noqa: E402
-from nctf_msgs.msg import TimingStats  # noqa: E402
-from nctf_msgs.srv import LoadNct, SetControllerMode  # noqa: E402
+import rclpy
+from nctf_bringup.foxglove_client import FoxgloveClient, view_key, view_url
+from nctf_bringup.graph import Graph
+from nctf_msgs.msg import TimingStats
+from nctf_msgs.srv import LoadNct, SetControllerMode
 
 SIM = {"stats_every": 50}  # a report every 10 ms of sim time: the rate's resolution
 SETS: dict[str, tuple[str, ...]] = {

@@ -28,21 +28,15 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 import numpy as np
-
-ROOT = Path(__file__).resolve().parents[1]
-for pkg in ("ballscrew_sim", "nctf_controller", "nctf_bringup"):
-    sys.path.insert(0, str(ROOT / "ros2_ws/src" / pkg))
-
-from ballscrew_sim.params import StageParams  # noqa: E402
-from ballscrew_sim.plant import BallscrewPlant  # noqa: E402
-from nctf_bringup.sweeps import antiwindup_sweep  # noqa: E402
-from nctf_bringup.sweeps.cli import add_run_options, run  # noqa: E402
-from nctf_bringup.sweeps.tasks import FIG13_BASE  # noqa: E402
-from nctf_controller.in_process_stage import InProcessStage  # noqa: E402
-from nctf_controller.procedure import run_procedure  # noqa: E402
+from ballscrew_sim.params import StageParams
+from ballscrew_sim.plant import BallscrewPlant
+from nctf_bringup.sweeps import antiwindup_sweep
+from nctf_bringup.sweeps.cli import add_run_options, run
+from nctf_bringup.sweeps.tasks import FIG13_BASE
+from nctf_controller.in_process_stage import InProcessStage
+from nctf_controller.procedure import run_procedure
 
 
 def trace() -> None:

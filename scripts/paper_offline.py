@@ -17,19 +17,15 @@ import time
 from dataclasses import fields
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-for pkg in ("ballscrew_sim", "nctf_controller", "nctf_bringup"):
-    sys.path.insert(0, str(ROOT / "ros2_ws/src" / pkg))
-
-from ballscrew_sim.plant import BallscrewPlant  # noqa: E402
-from nctf_controller.in_process_stage import InProcessStage  # noqa: E402
-from nctf_controller.paper_table import (  # noqa: E402
+from ballscrew_sim.plant import BallscrewPlant
+from nctf_controller.in_process_stage import InProcessStage
+from nctf_controller.paper_table import (
     PaperSummary,
     format_table,
     paper_table,
     summarise,
 )
-from nctf_controller.procedure import ProcedureConfig, run_procedure  # noqa: E402
+from nctf_controller.procedure import ProcedureConfig, run_procedure
 
 
 def main() -> int:

@@ -6,13 +6,8 @@ as `sweep section6` (nctf_bringup.sweeps.cli; docs/sweeps.md), from the source t
 """
 
 import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-for pkg in ("ballscrew_sim", "nctf_controller", "nctf_bringup"):
-    sys.path.insert(0, str(ROOT / "ros2_ws/src" / pkg))
-
-from nctf_bringup.sweeps.cli import main  # noqa: E402
+from nctf_bringup.sweeps.cli import main
 
 if __name__ == "__main__":
     sys.exit(main(["section6", *sys.argv[1:]]))

@@ -23,15 +23,12 @@ import argparse
 import json
 import os
 import shutil
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "scripts"))
-
-from nctf_bringup.graph import Graph  # noqa: E402
+from nctf_bringup.graph import Graph
+from nctf_bringup.stage_clock import StageClock
 
 PER_SAMPLE = ("/stage/state", "/stage/truth", "/stage/current_command", "/controller/state")
 
@@ -41,39 +38,6 @@ def rss_kb(pid: int) -> int:
         if line.startswith("VmRSS:"):
             return int(line.split()[1])
     return -1
-
-
-class StageClock:
-    """The stage's /clock and stage/timing, on a participant of the soak's own;
-    TimeoutError when /clock is silent for `silence_s` of wall time (the stage has
-    stopped), so that the soak never waits without end."""
-
-    def __init__(self, domain: int, silence_s: float = 30.0) -> None:
-        from nctf_bringup.client import GraphClient
-        from nctf_msgs.msg import TimingStats
-        from rosgraph_msgs.msg import Clock
-
-        self.silence_s = silence_s
-        self.t: float | None = None  # newest stage time heard [s]
-        self.heard_wall = time.monotonic()
-        self.timing: list = []
-        self.client = GraphClient(domain, "soak_clock")
-        self.client.subscribe(Clock, "/clock", self._on_clock, 10)
-        self.client.subscribe(TimingStats, "stage/timing", self.timing.append, 100)
-
-    def _on_clock(self, m) -> None:
-        self.t = m.clock.sec + m.clock.nanosec * 1e-9
-        self.heard_wall = time.monotonic()
-
-    def poll(self, timeout_s: float) -> None:
-        """Serve this client's callbacks for up to timeout_s."""
-        self.client.executor.spin_once(timeout_sec=timeout_s)
-        if time.monotonic() - self.heard_wall > self.silence_s:
-            heard = f"{self.t:.3f} s" if self.t is not None else "never heard"
-            raise TimeoutError(f"no /clock for {self.silence_s:g} s (stage time {heard})")
-
-    def close(self) -> None:
-        self.client.close()
 
 
 def check_bag(bag: Path) -> dict:
@@ -146,7 +110,7 @@ def main() -> int:
                ready_timeout_s=120) as g:
         pids = {p.spec.key: p.pid for p in g.procs}
         client = GraphClient(g.domain)
-        clock = StageClock(g.domain)
+        clock = StageClock(g.domain, node_name="soak_clock")
         try:
             client.call(LoadNct, "controller/load_nct", LoadNct.Request(
                 error_m=[1e-3], error_rate_m_s=[0.505], alpha_per_s=505.0), 30)

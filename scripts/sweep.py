@@ -15,13 +15,8 @@ The logic is nctf_bringup.sweeps (docs/sweeps.md): one results file per sweep
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-for pkg in ("ballscrew_sim", "nctf_controller", "nctf_bringup"):
-    sys.path.insert(0, str(ROOT / "ros2_ws/src" / pkg))
-
-from nctf_bringup.sweeps.cli import main  # noqa: E402
+from nctf_bringup.sweeps.cli import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,5 +1,5 @@
 """Fixtures the test groups share (helpers that are not fixtures are modules beside this
-one: graph_helpers, fault_helpers, bag_fixtures, ...; tests/ is on pytest's pythonpath)."""
+one: graph_helpers, fault_helpers, ros_peers, ...; tests/ is on pytest's pythonpath)."""
 
 from __future__ import annotations
 

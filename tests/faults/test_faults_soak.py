@@ -52,15 +52,11 @@ def test_short_soak_records_every_message_with_flat_memory(tmp_path):
 def test_soak_clock_says_the_stage_is_silent_instead_of_waiting_without_end():
     # nothing publishes /clock on a private domain: the soak fails with the reason (it
     # once waited for /clock without end, until the test's timeout killed it)
-    import importlib.util
-
     from graph_helpers import domain_id
+    from nctf_bringup.stage_clock import StageClock
 
-    spec = importlib.util.spec_from_file_location("soak", SOAK)
-    soak = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(soak)
     with domain_id() as dom:
-        clock = soak.StageClock(dom, silence_s=0.3)
+        clock = StageClock(dom, silence_s=0.3)
         try:
             with pytest.raises(TimeoutError,
                                match=r"no /clock for 0.3 s \(stage time never heard\)"):

@@ -1,6 +1,6 @@
 """Recorder and replay nodes in a real DDS graph.
 
-A separate publisher process (tests/bag_publisher.py, the graph's topics at 5 kHz, a
+A separate publisher process (nctf_bringup.synthetic_graph, the graph's topics at 5 kHz, a
 marked step run) calls recorder/start and recorder/stop around its run, as the tuner
 does; every message it published must be in the bag. Replay of that bag into a second
 recorder must reproduce the /stage/state stream byte for byte, in order.
@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-from pathlib import Path
 
 import pytest
 from graph_helpers import REPO_INSTALL, RosProcess, python_exe
@@ -22,14 +21,14 @@ from nctf_bringup.bag.reader import BagReader
 
 pytestmark = pytest.mark.slow
 
-PUBLISHER = Path(__file__).resolve().parents[1] / "bag_publisher.py"
+PUBLISHER = ["-m", "nctf_bringup.synthetic_graph"]  # the installed one, as graph_env has it
 LIB = REPO_INSTALL / "nctf_bringup" / "lib" / "nctf_bringup"
 SAMPLES = 25000  # 5 s of stage time at 5 kHz: ~105k messages
 
 
 def run_publisher(args: list[str], env: dict, timeout: float) -> dict:
     out = subprocess.run(
-        ["timeout", "-s", "KILL", str(int(timeout) + 5), python_exe(), str(PUBLISHER),
+        ["timeout", "-s", "KILL", str(int(timeout) + 5), python_exe(), *PUBLISHER,
          *args, "--timeout", str(timeout)],
         env=env, capture_output=True, text=True, timeout=timeout + 10,
         start_new_session=True, stdin=subprocess.DEVNULL)

@@ -2,7 +2,7 @@
 
 A graph (the composed stage with foxglove_view in its process, and the tuner) on its own
 domain; the client
-(tests/foxglove_client.py, the `websockets` package) connects with the foxglove.sdk.v1
+(nctf_bringup.foxglove_client, the `websockets` package) connects with the foxglove.sdk.v1
 subprotocol (the SDK's name for the Foxglove WebSocket protocol), reads the advertised
 channels and schemas, subscribes to /stage/state and decodes the CDR bytes with rosbags
 from the advertised schema. An open-loop run started through the view's service (as
@@ -16,10 +16,10 @@ from __future__ import annotations
 import subprocess
 
 import pytest
-from bag_fixtures import write_step_bag
-from foxglove_client import FoxgloveClient, typestore_for, view_url
 from graph_helpers import REPO_INSTALL, Graph
 from nctf_bringup.bag import schemas
+from nctf_bringup.bag.synthetic import write_step_bag
+from nctf_bringup.foxglove_client import FoxgloveClient, typestore_for, view_url
 
 pytestmark = pytest.mark.slow
 
@@ -125,7 +125,7 @@ def test_parameters_are_read_and_set_through_the_view_and_a_refusal_keeps_the_va
 
 def test_clients_that_come_and_go_or_send_garbage_leave_the_view_and_graph_running(graph):
     g, url = graph
-    from foxglove_client import OLD_SUBPROTOCOL
+    from nctf_bringup.foxglove_client import OLD_SUBPROTOCOL
     from websockets.exceptions import InvalidStatus
 
     with pytest.raises(InvalidStatus) as refused:  # the protocol's old name alone

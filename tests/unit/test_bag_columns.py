@@ -13,7 +13,6 @@ from operator import attrgetter
 
 import numpy as np
 import pytest
-from bag_fixtures import write_step_bag
 from nctf_bringup.bag.columns import decode, flat_fields, read_columns
 from nctf_bringup.bag.extract import (
     COMMAND_TOPIC,
@@ -23,6 +22,7 @@ from nctf_bringup.bag.extract import (
     load_samples,
 )
 from nctf_bringup.bag.reader import BagReader
+from nctf_bringup.bag.synthetic import write_step_bag
 from nctf_bringup.bag.writer import BagWriter
 from test_bag_roundtrip import project_typestore
 

@@ -6,10 +6,10 @@ import os
 import shutil
 
 import pytest
-from bag_fixtures import write_step_bag
 from mcap.reader import make_reader
 from nctf_bringup.bag.extract import ExtractError, experiment_table, list_experiments
 from nctf_bringup.bag.reader import BagError, BagReader, MissingTopicError
+from nctf_bringup.bag.synthetic import write_step_bag
 
 
 @pytest.fixture(scope="module")

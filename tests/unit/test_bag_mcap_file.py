@@ -261,7 +261,6 @@ def test_empty_bag_is_valid(tmp_path):
 
 _KILLED_WRITER = textwrap.dedent("""
     import os, signal, sys
-    sys.path[:0] = sys.argv[3:]
     from nctf_bringup.bag.writer import BagWriter
     from test_bag_mcap_file import TYPES, synthetic
 
@@ -276,10 +275,12 @@ _KILLED_WRITER = textwrap.dedent("""
 @pytest.mark.parametrize("compression", ["zstd", "none"])
 def test_killed_recording_is_reported_and_every_closed_chunk_is_read(tmp_path, compression):
     folder = tmp_path / "killed"
-    paths = [str(REPO / "ros2_ws/src/nctf_bringup"), str(Path(__file__).resolve().parent)]
-    proc = subprocess.run([sys.executable, "-c", _KILLED_WRITER, str(folder), compression,
-                           *paths], timeout=120, capture_output=True, text=True,
-                          env=dict(os.environ))
+    # the writer from the source tree, as in this process, and this module beside it
+    path = [str(REPO / "ros2_ws/src/nctf_bringup"), str(Path(__file__).resolve().parent),
+            os.environ.get("PYTHONPATH", "")]
+    proc = subprocess.run([sys.executable, "-c", _KILLED_WRITER, str(folder), compression],
+                          timeout=120, capture_output=True, text=True,
+                          env=dict(os.environ, PYTHONPATH=os.pathsep.join(path)))
     assert proc.returncode == -signal.SIGKILL, proc.stderr
     bag = BagReader(folder)
     text = " ".join(bag.problems)

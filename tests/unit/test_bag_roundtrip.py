@@ -8,12 +8,12 @@ from pathlib import Path
 
 import pytest
 import yaml
-from bag_fixtures import TOPICS, write_step_bag
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from nctf_bringup.bag import schemas
 from nctf_bringup.bag.extract import experiment_table, list_experiments
 from nctf_bringup.bag.reader import BagReader
+from nctf_bringup.bag.synthetic import TOPICS, write_step_bag
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 

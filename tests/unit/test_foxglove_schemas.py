@@ -14,13 +14,13 @@ import re
 from pathlib import Path
 
 import pytest
-from bag_fixtures import write_step_bag
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
 from nctf_bringup.bag import schemas
 from nctf_bringup.bag.reader import BagReader
 from nctf_bringup.bag.recording import DEFAULT_TOPICS
+from nctf_bringup.bag.synthetic import write_step_bag
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 MSG_DIR = Path(__file__).resolve().parents[2] / "ros2_ws" / "src" / "nctf_msgs" / "msg"

@@ -1,7 +1,8 @@
-"""Synthetic stand-in for the sim + controller + tuner graph, for the recorder tests.
+"""Synthetic stand-in for the sim + controller + tuner graph: a load for the recorder
+(its tests and scripts/bench_recorder.py) that knows every message it sent.
 
-python tests/bag_publisher.py --samples N [--rate HZ] [--record BAG] [--timeout S]
-python tests/bag_publisher.py --stop-only      (call recorder/stop, print the response)
+python -m nctf_bringup.synthetic_graph --samples N [--rate HZ] [--record BAG] [--timeout S]
+python -m nctf_bringup.synthetic_graph --stop-only   (call recorder/stop, print the response)
 
 Publishes, per sample k (sample_index = first_index + k, stamp = sample_index * 0.2 ms):
 /stage/state, /stage/truth, /stage/current_command, /controller/state; /clock every 5th

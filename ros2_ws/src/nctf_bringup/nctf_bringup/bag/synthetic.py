@@ -1,4 +1,5 @@
-"""Synthetic bags for the bag tests: every project type, a marked step run.
+"""Synthetic bags: every project type and a marked step run, as the recorder writes
+them (the bag tests' input, and the message mix of the bag benchmarks).
 
 Messages are the generated nctf_msgs classes serialized with rclpy.serialization (no
 rclpy.init, no DDS), written with nctf_bringup.bag.writer.BagWriter.
@@ -12,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+
 from nctf_bringup.bag.metadata import qos_profile
 from nctf_bringup.bag.recording import DEFAULT_TOPICS
 from nctf_bringup.bag.writer import BagWriter, ClosedBag

@@ -1,5 +1,6 @@
 """A minimal Foxglove WebSocket protocol client on the `websockets` package, as the
-Foxglove app speaks it: not the SDK's own loopback.
+Foxglove app speaks it (not the SDK's own loopback): what the tests and
+scripts/bench_view.py watch the live view with, and a way to script a check of it.
 
 Subprotocol: foxglove-sdk's server (0.30.3, as foxglove_bridge 3.x) accepts only
 ``foxglove.sdk.v1``, the same protocol as ``foxglove.websocket.v1`` under its new name; a
@@ -161,7 +162,9 @@ def typestore_for(channel: dict[str, Any]):
     """A rosbags typestore holding the advertised schema of one channel."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    assert channel["encoding"] == "cdr" and channel["schemaEncoding"] == "ros2msg", channel
+    if channel["encoding"] != "cdr" or channel["schemaEncoding"] != "ros2msg":
+        raise ValueError(f"channel {channel.get('topic')!r} is {channel['encoding']} with a "
+                         f"{channel['schemaEncoding']} schema, not cdr with ros2msg")
     store = get_typestore(Stores.EMPTY)
     store.register(get_types_from_msg(channel["schema"], channel["schemaName"]))
     return store
