@@ -1,8 +1,8 @@
 """The Foxglove view's service calls and parameters, made on the graph: a Foxglove
 Service Call is decoded, made with nctf_bringup.client.GraphClient (one at a time, on a
 participant of its own, made at the first call) and its response encoded back; the
-graph nodes' parameters are got and set as ``/<node>.<name>``. Called on the WebSocket
-server's threads."""
+graph nodes' parameters are got and set as ``/<node>.<name>`` (ParameterListener passes
+Foxglove's requests on). Called on the WebSocket server's threads."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
-from foxglove.websocket import Parameter, ServiceRequest
+from foxglove.websocket import Parameter, ServerListener, ServiceRequest
 from rclpy.serialization import deserialize_message, serialize_message
 
 
@@ -134,3 +134,29 @@ class GraphCalls:
     def close(self) -> None:
         if self._client is not None:
             self._client.close()
+
+
+class ParameterListener(ServerListener):
+    """Foxglove parameter requests -> GraphCalls (the SDK calls these on its threads); the
+    protocol's other callbacks keep ServerListener's defaults (subscriptions are read
+    from Channel.has_sinks in the poll)."""
+
+    def __init__(self, calls: GraphCalls, log: Any) -> None:
+        self.calls = calls
+        self._log = log
+
+    def on_get_parameters(self, client: Any, param_names: list[str],
+                          request_id: str | None = None) -> list[Parameter]:
+        try:
+            return self.calls.get_parameters(list(param_names))
+        except Exception as exc:  # never let a client's request take the server down
+            self._log.warning(f"get parameters failed: {exc}")
+            return []
+
+    def on_set_parameters(self, client: Any, parameters: list[Parameter],
+                          request_id: str | None = None) -> list[Parameter]:
+        try:
+            return self.calls.set_parameters(list(parameters))
+        except Exception as exc:
+            self._log.warning(f"set parameters failed: {exc}")
+            return []
