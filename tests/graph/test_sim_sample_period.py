@@ -1,6 +1,7 @@
 """The simulator's sample_period_s is the graph's 5 kHz and fixed: another one was taken,
 after which /clock went backwards at the next reset (stamps k * T) while the controller,
-the tuner and the marker stamps went on at 0.2 ms without a word."""
+the tuner and the marker stamps went on at 0.2 ms without a word. A node that refuses
+its start (this, or another bad start-up value) leaves nothing on the graph."""
 
 from __future__ import annotations
 
@@ -27,7 +28,24 @@ def test_the_sample_period_cannot_change_on_a_running_simulator():
         assert node.plant.params.sample_period_s == SAMPLE_PERIOD_S
 
 
-def test_a_refused_start_leaves_no_node_on_the_graph():
+def _controller():
+    from nctf_controller.controller_node import ControllerNode
+
+    return ControllerNode()
+
+
+def _view():
+    from nctf_bringup.foxglove_view_node import FoxgloveViewNode
+
+    return FoxgloveViewNode()
+
+
+@pytest.mark.parametrize(("make", "args", "name"), [
+    (SimNode, ["-p", "sample_period_s:=0.0001"], "ballscrew_sim"),
+    (_controller, ["-p", "time_mode:=sometimes"], "nctf_controller"),
+    (_view, ["-p", "max_rate_hz:=0.0", "-p", "port:=0"], "foxglove_view"),
+])
+def test_a_refused_start_leaves_no_node_on_the_graph(make, args, name):
     """The refused node is destroyed at once: as long as its exception was referenced
     (pytest keeps it) its participant went on announcing it, and a later test that got
     the same domain saw a ballscrew_sim that was not there."""
@@ -38,10 +56,10 @@ def test_a_refused_start_leaves_no_node_on_the_graph():
     from rclpy.context import Context
 
     with domain_id() as dom:
-        rclpy.init(domain_id=dom, args=["--ros-args", "-p", "sample_period_s:=0.0001"])
+        rclpy.init(domain_id=dom, args=["--ros-args", *args])
         try:
             with pytest.raises(ValueError) as refused:
-                SimNode()
+                make()
         finally:
             rclpy.try_shutdown()
         ctx = Context()
@@ -49,10 +67,10 @@ def test_a_refused_start_leaves_no_node_on_the_graph():
         try:
             probe = rclpy.create_node("_probe", context=ctx)
             seen, deadline = set(), time.monotonic() + 2.0  # 4 announcement periods
-            while time.monotonic() < deadline and "ballscrew_sim" not in seen:
+            while time.monotonic() < deadline and name not in seen:
                 time.sleep(0.1)
                 seen = {n for n, _ in probe.get_node_names_and_namespaces()}
-            assert "ballscrew_sim" not in seen, refused.value
+            assert name not in seen, refused.value
             probe.destroy_node()
         finally:
             rclpy.try_shutdown(context=ctx)

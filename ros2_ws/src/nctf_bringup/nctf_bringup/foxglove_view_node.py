@@ -28,14 +28,15 @@ view_process.
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from typing import Any
 
 import foxglove
 import rclpy
 from foxglove.websocket import Capability
 from nctf_common import intra_process
-from nctf_common.node_main import run_node
-from rcl_interfaces.msg import ParameterDescriptor
+from nctf_common.node_main import run_node, start_or_destroy
+from nctf_common.parameters import declare_parameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
@@ -79,15 +80,18 @@ class FoxgloveViewNode(Node):
 
     def __init__(self) -> None:
         super().__init__("foxglove_view")
-        for name, (default, text) in _PARAMS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text))
-        p = {n: self.get_parameter(n).value for n in _PARAMS}
+        self._parts: list[Callable[[], None]] = []  # how to stop what is up, newest first
+        start_or_destroy(self, self._start)
+
+    def _start(self) -> None:
+        p = declare_parameters(self, _PARAMS)
         max_rate_hz = float(p["max_rate_hz"])
         if max_rate_hz <= 0:
             raise ValueError(f"max_rate_hz = {max_rate_hz} must be > 0")
         log = self.get_logger()
         self.calls = GraphCalls(self.context.get_domain_id(), log, self._graph_nodes,
                                 float(p["service_timeout_s"]))
+        self._parts.append(self.calls.close)
         caps = [Capability.Time]
         if p["services"]:
             caps.append(Capability.Services)
@@ -101,12 +105,14 @@ class FoxgloveViewNode(Node):
                 message_backlog_size=int(p["message_backlog"]))
         except Exception as exc:  # the SDK raises its own error types
             raise ServeError(f"cannot serve on {p['host']}:{p['port']}: {exc}") from exc
+        self._parts.append(self.server.stop)
         log.info(f"Foxglove WebSocket server on ws://{p['host']}:{self.server.port} "
                  f"(max_rate_hz {max_rate_hz:g} per stream topic)")
         # The taps' subscriptions live on a node nobody spins (view_taps.TapSource).
         self._taps_node = rclpy.create_node(
             "_foxglove_view_taps", context=self.context, use_global_arguments=False,
             start_parameter_services=False)
+        self._parts.append(self._taps_node.destroy_node)
         channels = TopicChannels(log, sdk_channel,
                                  streams=[t for t in p["stream_topics"] if t],
                                  exclude=[t for t in p["exclude_topics"] if t])
@@ -121,8 +127,8 @@ class FoxgloveViewNode(Node):
         # The executor keeps discovery and the parameter services; the taps have the
         # forwarder's thread.
         self.create_timer(float(p["discovery_period_s"]), self.discover)
-        self._closed = False
         self.forwarder.start()
+        self._parts.append(self.forwarder.stop)
         if p["idle_priority"] and intra_process.enabled():
             # every thread of the stage process, its 5 kHz loop among them, would go idle
             log.info("composed with the stage: idle_priority not applied")
@@ -140,15 +146,11 @@ class FoxgloveViewNode(Node):
                 if not n.startswith("_") and n != self.get_name()]
 
     def close(self) -> None:
-        """Stop the poll thread and the server; idempotent (main() and destroy_node,
+        """Stop the poll thread, the taps and the server, whatever of them is up (a
+        refused start stops the part it got to); idempotent (main() and destroy_node,
         which a composing process calls, both do)."""
-        if self._closed:
-            return
-        self._closed = True
-        self.forwarder.stop()
-        self.server.stop()
-        self.calls.close()
-        self._taps_node.destroy_node()
+        while self._parts:
+            self._parts.pop()()
 
     def destroy_node(self) -> None:
         self.close()

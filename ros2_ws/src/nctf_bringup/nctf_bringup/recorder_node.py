@@ -17,7 +17,6 @@ it shares the stage's EventsExecutor.
 
 from __future__ import annotations
 
-import importlib
 import sys
 import time
 from pathlib import Path
@@ -35,6 +34,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from .bag.metadata import qos_profile
 from .bag.recording import DEFAULT_TOPICS, Recording, TopicSpec
 from .bag.writer import WriterError
+from .interfaces import interface_class
 
 _MAX_TAKE = 2000  # messages taken per dispatch, so services and timers still get turns
 _PARAMS: dict[str, tuple[Any, str]] = {
@@ -47,12 +47,6 @@ _PARAMS: dict[str, tuple[Any, str]] = {
     "match_timeout_s": (10.0, "longest wait on start until every publisher the graph "
                               "lists sends to the recorder (s, wall)"),
 }
-
-
-def message_class(type_name: str) -> Any:
-    """'pkg/msg/Type' -> the generated Python class."""
-    pkg, kind, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
 def subscription_qos(spec: TopicSpec) -> QoSProfile:
@@ -90,7 +84,7 @@ class RecorderNode(Node):
     # -- subscriptions -------------------------------------------------------------------
     def _subscribe(self, topic: str) -> None:
         spec = self._specs[topic]
-        cls = message_class(spec.type)
+        cls = interface_class(spec.type)
 
         def on_msg(data: bytes, topic: str = topic) -> None:
             # One executor dispatch costs ~50 us in rclpy, too much for 20k msg/s: take

@@ -29,7 +29,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from .bag import schemas
 from .bag.reader import BagError, BagReader
-from .recorder_node import message_class
+from .interfaces import interface_class
 
 _PARAMS: dict[str, tuple[Any, str]] = {
     "bag": ("", "bag folder to replay"),
@@ -88,7 +88,7 @@ class ReplayNode(Node):
         if wanted:
             self.bag.require(wanted)
         check_types(self.topics)
-        self.pubs = {n: self.create_publisher(message_class(t.type), n,
+        self.pubs = {n: self.create_publisher(interface_class(t.type), n,
                                               publisher_qos(t.metadata))
                      for n, t in self.topics.items()}
         self.clock_pub = None

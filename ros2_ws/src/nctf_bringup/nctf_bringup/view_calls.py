@@ -6,7 +6,6 @@ Foxglove's requests on). Called on the WebSocket server's threads."""
 
 from __future__ import annotations
 
-import importlib
 import threading
 from collections.abc import Callable
 from typing import Any
@@ -14,11 +13,7 @@ from typing import Any
 from foxglove.websocket import Parameter, ServerListener, ServiceRequest
 from rclpy.serialization import deserialize_message, serialize_message
 
-
-def service_class(type_name: str) -> Any:
-    """'pkg/srv/Type' -> the generated service class."""
-    pkg, kind, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+from .interfaces import interface_class
 
 
 def by_node(names: list[str]) -> dict[str, list[str]]:
@@ -64,7 +59,7 @@ class GraphCalls:
     def call(self, name: str, type_name: str, request: ServiceRequest) -> bytes:
         """A Foxglove service call made on the graph; an exception's text is what the
         client is told (the SDK answers a raised error with a call failure)."""
-        srv = service_class(type_name)
+        srv = interface_class(type_name)
         try:
             req = deserialize_message(bytes(request.payload), srv.Request)
         except Exception as exc:

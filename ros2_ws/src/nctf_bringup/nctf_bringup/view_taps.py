@@ -13,7 +13,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .bag.recording import DEFAULT_TOPICS
-from .recorder_node import message_class
+from .interfaces import interface_class
 from .view import ChannelPlan
 
 
@@ -77,7 +77,7 @@ class TapSource:
         qos = stream_qos() if plan.stream else event_qos(
             self._event_depth, known is not None and known.durability == "transient_local")
         sub = self._node.create_subscription(
-            message_class(plan.type), topic, lambda _m: None, qos, raw=True)
+            interface_class(plan.type), topic, lambda _m: None, qos, raw=True)
         self._log.info(f"a client subscribed to {topic}: DDS subscription opened")
         return sub
 
