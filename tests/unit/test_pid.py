@@ -8,6 +8,11 @@ import pytest
 from nctf_controller.pid import Pid
 
 
+def clamped(**gains) -> Pid:
+    """A Pid whose command saturates at +-5."""
+    return Pid(u_clamp_max=5.0, u_clamp_min=-5.0, **gains)
+
+
 def test_proportional_and_derivative_terms():
     pid = Pid(p=3.0, d=0.5)
     assert pid.compute_command(2.0, 4.0, 0.1) == pytest.approx(3 * 2 + 0.5 * 4, rel=1e-15)
@@ -39,21 +44,14 @@ def test_integral_term_is_clamped_to_i_clamp():
 
 
 def test_none_strategy_winds_up_while_saturated():
-    pid = Pid(p=10.0, i=2.0, u_clamp_max=5.0, u_clamp_min=-5.0)
+    pid = clamped(p=10.0, i=2.0)
     for _ in range(5):
         pid.compute_command(1.0, 0.0, 0.1)
     assert pid.i_term == pytest.approx(5 * 0.1 * 2.0)
 
 
 def test_back_calculation_feeds_back_the_saturation_excess():
-    pid = Pid(
-        p=10.0,
-        i=2.0,
-        u_clamp_max=5.0,
-        u_clamp_min=-5.0,
-        antiwindup_strategy="back_calculation",
-        tracking_time_constant=0.5,
-    )
+    pid = clamped(p=10.0, i=2.0, antiwindup_strategy="back_calculation", tracking_time_constant=0.5)
     assert pid.compute_command(1.0, 0.0, 0.1) == 5.0
     # i_term += dt * (i e + (cmd - cmd_unsat) / trc) = 0.1 * (2 - 5 / 0.5)
     assert pid.i_term == pytest.approx(-0.8, rel=1e-12)
@@ -72,25 +70,13 @@ def test_back_calculation_default_tracking_time_constant():
 
 
 def test_back_calculation_with_zero_i_gain_does_not_integrate():
-    pid = Pid(
-        p=10.0,
-        u_clamp_max=5.0,
-        u_clamp_min=-5.0,
-        antiwindup_strategy="back_calculation",
-        tracking_time_constant=0.5,
-    )
+    pid = clamped(p=10.0, antiwindup_strategy="back_calculation", tracking_time_constant=0.5)
     pid.compute_command(1.0, 0.0, 0.1)
     assert pid.i_term == 0.0
 
 
 def test_conditional_integration_stops_when_saturated_and_error_same_sign_as_command():
-    pid = Pid(
-        p=1.0,
-        i=10.0,
-        u_clamp_max=5.0,
-        u_clamp_min=-5.0,
-        antiwindup_strategy="conditional_integration",
-    )
+    pid = clamped(p=1.0, i=10.0, antiwindup_strategy="conditional_integration")
     pid.compute_command(4.0, 0.0, 0.1)  # cmd_unsat 4: not saturated, i_term = 4
     assert pid.i_term == pytest.approx(4.0)
     assert pid.compute_command(4.0, 0.0, 0.1) == 5.0  # cmd_unsat 8: saturated, same sign
@@ -98,13 +84,7 @@ def test_conditional_integration_stops_when_saturated_and_error_same_sign_as_com
 
 
 def test_conditional_integration_integrates_when_saturated_but_error_opposite_sign():
-    pid = Pid(
-        p=1.0,
-        i=100.0,
-        u_clamp_max=5.0,
-        u_clamp_min=-5.0,
-        antiwindup_strategy="conditional_integration",
-    )
+    pid = clamped(p=1.0, i=100.0, antiwindup_strategy="conditional_integration")
     pid.compute_command(1.0, 0.0, 0.1)  # i_term = 10
     assert pid.compute_command(-1.0, 0.0, 0.1) == 5.0  # cmd_unsat = 9, error < 0
     assert pid.i_term == pytest.approx(0.0, abs=1e-12)

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import sys
 import time
 
@@ -30,19 +29,9 @@ import yaml
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-T = 0.2e-3
-Q = 1.24e-9
+from .bag.synthetic import T, step_signal
+
 STREAMS = ("/stage/state", "/stage/truth", "/stage/current_command", "/controller/state")
-
-
-def step_response(n: int, x0: float, h: float) -> np.ndarray:
-    """Underdamped second-order step from x0 by h, with noise, quantised (m)."""
-    t = np.arange(n) * T
-    wn, z = 2 * math.pi * 40.0, 0.5
-    wd = wn * math.sqrt(1 - z * z)
-    y = 1 - np.exp(-z * wn * t) * (np.cos(wd * t) + z / math.sqrt(1 - z * z) * np.sin(wd * t))
-    noise = np.random.default_rng(1).normal(0.0, 2e-9, n)
-    return np.round((x0 + h * y + noise) / Q) * Q
 
 
 def main() -> int:
@@ -148,7 +137,7 @@ def main() -> int:
     n_lead = min(100, n // 10)
     run_n = n - 2 * n_lead
     x = np.full(n, x0)
-    x[n_lead:n_lead + run_n] = step_response(run_n, x0, h)
+    x[n_lead:n_lead + run_n] = step_signal(run_n, x0, h, seed=1)
     x[n_lead + run_n:] = x[n_lead + run_n - 1]
     ref = np.full(n, x0)
     ref[n_lead:] = x0 + h

@@ -275,6 +275,13 @@ def _check_delay(delay_samples: int) -> int:
     return int(delay_samples)
 
 
+def _sampled_plant(A, B, C, T: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """(Ad, Bd, C, T) of the checked plant, ZOH-discretised at the checked period T."""
+    A, B, C = _check_plant(A, B, C)
+    T = _positive("T", T)
+    return (*_zoh(A, B, T), C, T)
+
+
 def closed_loop_matrix(
     A, B, C, T: float, kp: float, ki: float, alpha: float, delay_samples: int = 1
 ) -> np.ndarray:
@@ -299,9 +306,7 @@ def closed_loop_matrix(
     ndarray
         The square closed-loop matrix.
     """
-    A, B, C = _check_plant(A, B, C)
-    T = _positive("T", T)
-    Ad, Bd = _zoh(A, B, T)
+    Ad, Bd, C, T = _sampled_plant(A, B, C, T)
     return _closed_loop(Ad, Bd, C, T, kp, ki, alpha, _check_delay(delay_samples))
 
 
@@ -354,6 +359,12 @@ def closed_loop_spectral_radius(
 def _stable(Ad, Bd, C, T, kp, ki, alpha, d) -> bool:
     rho = np.max(np.abs(np.linalg.eigvals(_closed_loop(Ad, Bd, C, T, kp, ki, alpha, d))))
     return bool(rho < 1.0)
+
+
+def _scan_grid(name: str, bounds: tuple[float, float]) -> np.ndarray:
+    """The geometric scan of a stability search: 40 points per decade over `bounds`."""
+    lo, hi = (_positive(name, b) for b in bounds)
+    return np.geomspace(lo, hi, int(40 * math.log10(hi / lo)) + 2)
 
 
 def _first_boundary(stable_at, grid: np.ndarray, rtol: float) -> float:
@@ -409,13 +420,10 @@ def linear_kpu(
     ValueError
         If the loop is still stable at the top of ``kp_range``.
     """
-    A, B, C = _check_plant(A, B, C)
     d = _check_delay(delay_samples)
-    T = _positive("T", T)
-    Ad, Bd = _zoh(A, B, T)
-    lo, hi = (_positive("kp_range", k) for k in kp_range)
-    grid = np.geomspace(lo, hi, int(40 * math.log10(hi / lo)) + 2)
-    return _first_boundary(lambda kp: _stable(Ad, Bd, C, T, kp, 0.0, alpha, d), grid, rtol)
+    Ad, Bd, C, T = _sampled_plant(A, B, C, T)
+    return _first_boundary(lambda kp: _stable(Ad, Bd, C, T, kp, 0.0, alpha, d),
+                           _scan_grid("kp_range", kp_range), rtol)
 
 
 def linear_zeta_limit(
@@ -449,19 +457,15 @@ def linear_zeta_limit(
     ValueError
         If the loop is still stable at the top of ``zeta_range``.
     """
-    A, B, C = _check_plant(A, B, C)
     d = _check_delay(delay_samples)
-    T = _positive("T", T)
-    Ad, Bd = _zoh(A, B, T)
+    Ad, Bd, C, T = _sampled_plant(A, B, C, T)
     omega_n = _positive("omega_n_T", omega_n_T) / T
 
     def stable_at(zeta: float) -> bool:
         kp, ki = pi_gains(zeta, omega_n, alpha, K)
         return _stable(Ad, Bd, C, T, kp, ki, alpha, d)
 
-    lo, hi = (_positive("zeta_range", z) for z in zeta_range)
-    grid = np.geomspace(lo, hi, int(40 * math.log10(hi / lo)) + 2)
-    return _first_boundary(stable_at, grid, rtol)
+    return _first_boundary(stable_at, _scan_grid("zeta_range", zeta_range), rtol)
 
 
 def macro_loop_char_poly(

@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from nctf_bringup.bag.metadata import qos_profile
-from nctf_bringup.bag.recording import DEFAULT_TOPICS
-from nctf_bringup.bag.writer import BagWriter, ClosedBag
+from .metadata import qos_profile
+from .recording import DEFAULT_TOPICS
+from .writer import BagWriter, ClosedBag
 
 T = 0.2e-3
 Q = 1.24e-9
@@ -37,12 +37,14 @@ def _stamp(t, idx: int) -> None:
     t.sec, t.nanosec = divmod(idx * 200_000, 1_000_000_000)
 
 
-def step_signal(n: int, x0: float, h: float) -> np.ndarray:
+def step_signal(n: int, x0: float, h: float, seed: int = 2) -> np.ndarray:
+    """Underdamped second-order step from x0 by h (m), with 2 nm of noise (`seed`),
+    quantised to the laser's Q."""
     t = np.arange(n) * T
     wn, z = 2 * np.pi * 40.0, 0.5
     wd = wn * np.sqrt(1 - z * z)
     y = 1 - np.exp(-z * wn * t) * (np.cos(wd * t) + z / np.sqrt(1 - z * z) * np.sin(wd * t))
-    noise = np.random.default_rng(2).normal(0.0, 2e-9, n)
+    noise = np.random.default_rng(seed).normal(0.0, 2e-9, n)
     return np.round((x0 + h * y + noise) / Q) * Q
 
 
