@@ -14,10 +14,8 @@ import itertools
 import os
 import threading
 import time
-from typing import Any
 
 import numpy as np
-import yaml
 from nctf_common.qos import service_qos
 from nctf_common.timing import SAMPLE_PERIOD_S
 from nctf_msgs.msg import ExperimentMarker
@@ -27,24 +25,12 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from .runs import change_points
-from .stage import ControlSetup, RunRecord
+from .stage import CancelledError, ControlSetup, RunRecord, StageError
+from .tuner_replies import to_yaml
 
 MARKER_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """Markers are few and matter: a recorder that joins late still gets them."""
-
-
-class StageError(RuntimeError):
-    """The stage or controller refused, or did not answer in time."""
-
-
-class CancelledError(StageError):
-    """The experiment was cancelled (tuner/cancel): raised between and during runs;
-    `where` says at which point ("during run ... after 1200 of 5000 samples")."""
-
-    def __init__(self, where: str) -> None:
-        super().__init__(f"cancelled {where}")
-        self.where = where
 
 
 REST_CHECK_S = 0.5
@@ -56,23 +42,6 @@ REST_CHECKS = 6
 table did not stop."""
 REST_TOLERANCE_M = 1e-6
 """Movement over the last tenth of that check below which the table counts as at rest."""
-
-
-def _plain(obj: Any) -> Any:
-    """YAML-safe copy: numpy scalars/arrays to Python, tuples to lists."""
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
-
-
-def to_yaml(obj: Any) -> str:
-    return yaml.safe_dump(_plain(obj), sort_keys=False)
 
 
 class RosStage:

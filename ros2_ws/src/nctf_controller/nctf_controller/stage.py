@@ -20,6 +20,19 @@ from .control_law import MODES, Mode
 from .nct import Nct
 
 
+class StageError(RuntimeError):
+    """The stage or controller refused, or did not answer in time (ros_stage.RosStage)."""
+
+
+class CancelledError(StageError):
+    """The experiment was cancelled (tuner/cancel): raised between and during runs;
+    `where` says at which point ("during run ... after 1200 of 5000 samples")."""
+
+    def __init__(self, where: str) -> None:
+        super().__init__(f"cancelled {where}")
+        self.where = where
+
+
 @dataclass(frozen=True)
 class ControlSetup:
     """A controller configuration: a mode and the keyword arguments of

@@ -1,7 +1,7 @@
 """The tuner's replies, without ROS: each experiment's results written into its service
 response (curves as lists, SI units but where the .srv names another), the one-line
-message, and the result dict the tuner saves as YAML. Responses are written by field
-name (any object with the .srv's fields will do)."""
+message, and the result dict the tuner saves as YAML (to_yaml). Responses are written by
+field name (any object with the .srv's fields will do)."""
 
 from __future__ import annotations
 
@@ -9,11 +9,31 @@ from dataclasses import asdict
 from typing import Any
 
 import numpy as np
+import yaml
 
 from . import experiments as ex
 from .design import Compensator, zeta_prac
 from .paper_table import paper_table, summarise
 from .procedure import ProcedureResults
+
+
+def _plain(obj: Any) -> Any:
+    """YAML-safe copy: numpy scalars/arrays to Python, tuples to lists."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+def to_yaml(obj: Any) -> str:
+    """A result as the YAML the tuner saves, logs and marks in the bag (key order kept)."""
+    return yaml.safe_dump(_plain(obj), sort_keys=False)
+
 
 ZETA_PRAC_CURVE_OMEGA_N_T = (0.01, 0.5, 30)
 """find_ultimate_gain's zeta_prac curve (Eq. 5): omega_n T from, to, points (geometric)."""
@@ -106,7 +126,7 @@ def warm_up(res: Any, rec: Any, curve_rate_hz: float, sample_period_s: float) ->
 
 
 def full_tuning(res: Any, result: ProcedureResults) -> dict:
-    """Fills all but report_yaml (the returned summary as YAML)."""
+    """Fills the reply, report_yaml being the returned summary as YAML."""
     ol, comps = result.open_loop, result.compensators
     res.alpha_per_s, res.k_m_per_a_s = ol.alpha, ol.K
     res.kpu_a_s_per_mm = result.ultimate.kpu / 1e3
@@ -120,6 +140,8 @@ def full_tuning(res: Any, result: ProcedureResults) -> dict:
     res.message = (f"alpha {ol.alpha:.1f} 1/s, K {ol.K * 1e3:.2f} mm/(A s), KPu "
                    f"{res.kpu_a_s_per_mm:.3f} A s/mm; {comps[-1].name} applied; "
                    f"{sum(r['meets'] for r in table)}/{len(table)} paper claims met")
-    return {"alpha_per_s": ol.alpha, "k_m_per_a_s": ol.K, "kpu_a_s_per_m": result.ultimate.kpu,
-            "compensators": [asdict(c) for c in comps], "paper_table": table,
-            "nct": ol.nct.to_dict()}
+    summary = {"alpha_per_s": ol.alpha, "k_m_per_a_s": ol.K,
+               "kpu_a_s_per_m": result.ultimate.kpu, "compensators": [asdict(c) for c in comps],
+               "paper_table": table, "nct": ol.nct.to_dict()}
+    res.report_yaml = to_yaml(summary)
+    return summary
