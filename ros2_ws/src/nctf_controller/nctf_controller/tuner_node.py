@@ -3,21 +3,15 @@
 Every experiment function of nctf_controller.experiments / procedure runs here on a
 RosStage (topics and services a real stage offers), in the service's executor thread;
 the other callbacks (client responses, other services) run on the remaining threads of a
-MultiThreadedExecutor, so a long experiment never blocks the node. One experiment at a
-time: a second request is refused with the name of the one running. Every result is
-returned, saved as YAML under `results_dir`, logged, and marked in the bag.
-
-tuner/cancel (std_srvs/Trigger) stops the running experiment: the stage checks for it
-before each reset and run and every 20 ms while a run goes, the experiment's call is
-answered "<name> cancelled ..." (success false), the controller is set idle and the
-table recorded at rest at 0 A (lockstep: held there), and cancel answers once the tuner
-is free for the next call.
+MultiThreadedExecutor, so a long experiment never blocks the node. The lifecycle around
+each experiment (one at a time, tuner/cancel, errors as data, the result saved as YAML
+under `results_dir`, logged and marked in the bag) is experiment_session's; what the
+experiments leave for the next ones (NCT, KPu, compensators) is tuning_state's. This
+node wires them to parameters, services and the recorder and controller clients.
 """
 
 from __future__ import annotations
 
-import threading
-import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -49,15 +43,12 @@ from . import experiments as ex
 from . import tuner_replies as reply
 from . import tuner_requests as rq
 from .control_law import Mode
-from .design import (
-    Compensator,
-    design_compensators,
-    zeta_prac,
-)
+from .design import Compensator, design_compensators, zeta_prac
+from .experiment_session import ExperimentSession, Ports, stamped
 from .nct import Nct
 from .procedure import run_procedure
-from .ros_stage import CancelledError, RosStage, StageError, to_yaml
-from .stage import ControlSetup, RunRecord
+from .ros_stage import RosStage
+from .tuning_state import TunerState
 
 NODE_NAME = "nctf_tuner"
 T = SAMPLE_PERIOD_S
@@ -71,13 +62,8 @@ PARAMS = {
 }
 
 
-CANCEL_WAIT_S = 60.0
-"""How long tuner/cancel waits for the experiment to stop (the controller set idle, the
-table seen at rest: seconds) before it answers that it is still stopping."""
-
-
 class TunerNode(Node):
-    """Services around experiments.py; state: the last NCT, KPu and compensators."""
+    """Services around experiments.py, run by an ExperimentSession on a TunerState."""
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
@@ -90,17 +76,15 @@ class TunerNode(Node):
         self._load_nct = self._client(LoadNct, "controller/load_nct")
         self._rec_start = self._client(StartRecording, "recorder/start")
         self._rec_stop = self._client(StopRecording, "recorder/stop")
-        self._busy = threading.Lock()
-        self._running = ""
-        self._cancel_lock = threading.Lock()  # _running and the stage's cancel event
-        self._outcome: tuple[str, bool, str] = ("", False, "")  # name, cancelled, message
-        self.open_loop: ex.OpenLoopResult | None = None
-        self.kpu: float | None = None
-        self.compensators: list[Compensator] = []
+        self.state = TunerState()
+        self.session = ExperimentSession(self.stage, Ports(
+            record_start=self._record_start, record_stop=self._record_stop,
+            set_idle=self._set_idle, progress=self._progress,
+            results_dir=lambda: self.get_parameter("results_dir").value), self.get_logger())
         services = self._service_table()
         group = ReentrantCallbackGroup()  # refusals of a second request are answered at once
         for name, (srv, fn) in services.items():
-            self.create_service(srv, f"tuner/{name}", self._wrap(name, fn),
+            self.create_service(srv, f"tuner/{name}", self.session.handler(name, fn),
                                 callback_group=group, qos_profile=service_qos())
         # its own group: one cancel at a time, and waiting ones hold no executor thread
         self.create_service(Trigger, "tuner/cancel", self._on_cancel,
@@ -124,110 +108,28 @@ class TunerNode(Node):
             "run_full_tuning": (RunFullTuning, self.run_full_tuning),
         }
 
-    # -- common wrapper: one at a time, errors as data, saved, logged, recorded ---------
-    def _wrap(self, name: str, fn: Callable):
-        def handler(req, res):
-            if not self._busy.acquire(blocking=False):
-                res.success, res.message = False, f"busy: {self._running} is running"
-                return res
-            with self._cancel_lock:
-                self.stage.cancel.clear()
-                self._running = name
-            t0 = time.monotonic()
-            bag = ""
-            cancelled = False
-            try:
-                bag = self._record_start(name)
-                self.stage.begin_group(name)
-                self._progress(name, "started", 0.0)
-                result = fn(req, res)
-                self.stage.mark_group(name, "stop", result, True)
-                res.success = True
-                res.message = (f"{name} done in {time.monotonic() - t0:.1f} s"
-                               + (f"; {res.message}" if res.message else "")
-                               + self._missed_note())
-                if hasattr(res, "result_file"):
-                    res.result_file = self._save(name, result, getattr(req, "output_dir", ""))
-                self.get_logger().info(f"{res.message}\n{to_yaml(result)}")
-            except CancelledError as exc:
-                cancelled = True
-                res.success = False
-                res.message = (f"{name} cancelled (tuner/cancel) {exc.where}, after "
-                               f"{time.monotonic() - t0:.1f} s: {self._stop_after_cancel()}")
-                self.get_logger().warn(res.message)
-                self.stage.mark_group(name, "stop", {"error": res.message, "cancelled": True},
-                                      False)
-            except (ValueError, StageError, RuntimeError) as exc:
-                res.success, res.message = False, f"{name} refused or failed: {exc}"
-                self.get_logger().error(res.message)
-                self.stage.mark_group(name, "stop", {"error": str(exc)}, False)
-                self._make_safe()
-            finally:
-                self._record_stop(bag)
-                if not cancelled:  # a cancelled lockstep stage stays held, at rest
-                    self._release_stage()
-                self._progress(name, res.message, 1.0)
-                with self._cancel_lock:
-                    self._running = ""
-                    self._outcome = (name, cancelled, res.message)
-                self._busy.release()
-            return res
-
-        return handler
-
     def _on_cancel(self, _req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         """tuner/cancel: stop the running experiment and answer once the tuner is free
         (the experiment's own call is answered "cancelled" first)."""
-        with self._cancel_lock:
-            name = self._running
-            if not name:
-                res.success, res.message = False, "nothing to cancel: no experiment is running"
-                return res
-            self.stage.cancel.set()
-        self.get_logger().warn(f"tuner/cancel: stopping {name}")
-        if not self._busy.acquire(timeout=CANCEL_WAIT_S):
-            res.success, res.message = False, (
-                f"cancel asked, but {name} has not stopped within {CANCEL_WAIT_S:g} s; "
-                "its own reply (and tuner/progress) will say how it ended")
-            return res
-        self._busy.release()
-        done, cancelled, message = self._outcome
-        res.success = cancelled and done == name
-        res.message = message if res.success else (
-            f"nothing cancelled: {name} ended before the cancel took effect: {message}")
+        res.success, res.message = self.session.cancel()
         return res
 
-    def _stop_after_cancel(self) -> str:
-        """Controller idle (its run aborted), then the table recorded at rest at 0 A;
-        what was done, in words, for the cancelled call's message."""
-        self._make_safe()
-        try:
-            rec = self.stage.stop_at_rest()
-        except StageError as exc:
-            self._make_safe()  # idle again: it also ends a rest run left armed
-            return f"controller set idle, but {exc}"
-        return self._rest_words(rec)
-
-    def _rest_words(self, rec: RunRecord) -> str:
-        held = ("; lockstep: the stage is held there (stage/release lets it run on)"
-                if self.stage.held else "")
-        return (f"controller idle, stage at rest at {rec.laser_m[-1] * 1e3:.6f} mm, "
-                f"{rec.current_a[-1]:g} A{held}")
-
-    def _missed_note(self) -> str:
-        """Realtime: how much of the experiment's traces the controller never got."""
-        s = self.stage
-        if not s.missed_samples:
+    # -- the session's ports: the recorder, the controller's mode, tuner/progress --------
+    def _record_start(self, name: str) -> str:
+        if not self.get_parameter("record").value:
             return ""
-        return (f"; realtime: the controller missed {s.missed_samples} of {s.samples_run} "
-                "samples (held in the traces), so these numbers are rough: use lockstep")
+        path = Path(self.get_parameter("bag_dir").value) / stamped(name)
+        # a start waits up to the recorder's match_timeout_s (10 s) for the publishers
+        res = self.stage._call(self._rec_start, StartRecording.Request(bag_path=str(path)),
+                               30.0)
+        return res.bag_path
 
-    def _save(self, name: str, result: dict, output_dir: str = "") -> str:
-        out = Path(output_dir or self.get_parameter("results_dir").value)
-        out.mkdir(parents=True, exist_ok=True)
-        path = out / f"{time.strftime('%Y%m%d-%H%M%S')}-{name}.yaml"
-        path.write_text(to_yaml(result))
-        return str(path.resolve())
+    def _record_stop(self, bag: str) -> str:
+        res = self.stage._call(self._rec_stop, StopRecording.Request(bag_path=bag), 30.0)
+        return f"bag {res.bag_path}: {res.message_count} messages"
+
+    def _set_idle(self) -> None:
+        self.stage._call(self._set_mode, SetControllerMode.Request(mode=Mode.IDLE.value))
 
     def _progress(self, experiment: str, message: str, fraction: float) -> None:
         m = Progress(experiment=experiment, message=message, fraction=float(fraction))
@@ -238,56 +140,7 @@ class TunerNode(Node):
     def _progress_fn(self, experiment: str) -> ex.Progress:
         return lambda msg, frac: self._progress(experiment, msg, frac)
 
-    def _record_start(self, name: str) -> str:
-        if not self.get_parameter("record").value:
-            return ""
-        stamp = time.strftime("%Y%m%d-%H%M%S")
-        path = Path(self.get_parameter("bag_dir").value) / f"{stamp}-{name}"
-        # a start waits up to the recorder's match_timeout_s (10 s) for the publishers
-        res = self.stage._call(self._rec_start, StartRecording.Request(bag_path=str(path)),
-                               30.0)
-        return res.bag_path
-
-    def _record_stop(self, bag: str) -> None:
-        if bag:
-            try:
-                res = self.stage._call(self._rec_stop, StopRecording.Request(bag_path=bag),
-                                       30.0)
-                self.get_logger().info(f"bag {res.bag_path}: {res.message_count} messages")
-            except StageError as exc:
-                self.get_logger().error(f"recorder stop failed: {exc}")
-
-    def _release_stage(self) -> None:
-        """A lockstep stage is held between an experiment's runs; after it, let it go."""
-        try:
-            self.stage.release()
-        except StageError as exc:
-            self.get_logger().error(f"could not release the stage: {exc}")
-
-    def _make_safe(self) -> None:
-        """After a failure leave the stage idle (0 A), like a drive after an abort."""
-        try:
-            self.stage._call(self._set_mode, SetControllerMode.Request(mode=Mode.IDLE.value))
-        except StageError as exc:
-            self.get_logger().error(f"could not set the controller idle: {exc}")
-
     # -- helpers ----------------------------------------------------------------------
-    def _need_open_loop(self) -> ex.OpenLoopResult:
-        if self.open_loop is None:
-            raise ValueError("no NCT yet: run the open-loop experiment (or full tuning) first")
-        return self.open_loop
-
-    def _compensator(self, name: str) -> Compensator:
-        if not self.compensators:
-            raise ValueError("no compensators yet: run design_compensators or full tuning")
-        if not name:
-            return self.compensators[-1]
-        for c in self.compensators:
-            if c.name == name:
-                return c
-        raise ValueError(f"unknown compensator {name!r}; have "
-                         f"{', '.join(c.name for c in self.compensators)}")
-
     def _travel(self) -> rq.Travel:
         g = self.get_parameter
         return rq.Travel(float(g("travel_min_m").value), float(g("travel_max_m").value),
@@ -310,13 +163,13 @@ class TunerNode(Node):
         a = rq.OpenLoopArgs.of(req)
         ol = ex.open_loop_experiment(self.stage, a.current_a, a.duration_s, a.record_s,
                                      start_m=self._travel().start_m)
-        self.open_loop = ol
+        self.state.open_loop = ol
         if req.load_nct:
             self._load(ol.nct)
         return reply.open_loop(res, ol, a.current_a, a.duration_s)
 
     def find_ultimate_gain(self, req, res) -> dict:
-        ol = self._need_open_loop()
+        ol = self.state.need_open_loop()
         a = rq.GainSearchArgs.of(req)
         step = a.trial.step_m
         alpha, K = rq.alpha_and_k(req, ol)
@@ -325,30 +178,29 @@ class TunerNode(Node):
                                      abs_tol=a.tolerance, min_amplitude_m=a.trial.threshold_m,
                                      progress=self._progress_fn("find_ultimate_gain"),
                                      max_bisections=a.max_iterations)
-        self.kpu = ug.kpu
+        self.state.kpu_a_s_per_m = ug.kpu
         return reply.ultimate_gain(res, ug, step, alpha, K, T)
 
     def design(self, req, res) -> dict:
-        a = rq.DesignArgs.of(req, T, self.kpu)
-        ol = self._need_open_loop() if a.needs_open_loop else None
+        a = rq.DesignArgs.of(req, T, self.state.kpu_a_s_per_m)
+        ol = self.state.need_open_loop() if a.needs_open_loop else None
         alpha, K = rq.alpha_and_k(req, ol)
         kpu, margin = a.kpu, a.margin
         comps = design_compensators(kpu, alpha, K, T, a.omega_n_t, margin, a.names)
-        self.compensators = comps
+        self.state.compensators = comps
         if req.load:
             self._apply_compensator(comps[-1], ol.nct)
         return reply.design(res, comps, kpu, alpha, K, margin)
 
     def check_stability_limit(self, req, res) -> dict:
-        ol = self._need_open_loop()
-        if self.kpu is None:
-            raise ValueError("no KPu: run find_ultimate_gain first")
+        ol = self.state.need_open_loop()
+        kpu = self.state.need_kpu()
         wts = rq.omega_n_ts("omega_n_t", req.omega_n_t) or list(rq.DEFAULTS.fig9_omega_n_T)
         trial = rq.TrialArgs.of(req)
         ztol = rq.finite("zeta_tolerance", req.zeta_tolerance, 0.0, 1e3)
         pts, zps = [], []
         for i, w in enumerate(wts):
-            zp = zeta_prac(w / T, self.kpu, ol.alpha, ol.K)
+            zp = zeta_prac(w / T, kpu, ol.alpha, ol.K)
             zmax = rq.given(req, "zeta_max", 5.0 * zp, 0.0, 1e6)
             self._progress("check_stability_limit", f"omega_n T = {w}", i / len(wts))
             pts.append(ex.stability_limit_search(
@@ -358,18 +210,15 @@ class TunerNode(Node):
             zps.append(zp)
         return reply.stability_limit(res, wts, pts, zps)
 
-    def _setup(self, name: str, antiwindup: bool = True) -> ControlSetup:
-        return ex.nctf_setup(self._compensator(name), self._need_open_loop().nct, antiwindup)
-
     def run_step(self, req: RunStep.Request, res: RunStep.Response) -> dict:
-        setup = self._setup(req.compensator, req.antiwindup)
+        setup = self.state.nctf_setup(req.compensator, req.antiwindup)
         a = rq.StepArgs.of(req, self._travel())
         start, target = a.start_m, a.target_m
         r = ex.step_test(self.stage, setup, target - start, a.duration_s, start, a.band_m)
         return reply.step(res, r, start, target, req.antiwindup)
 
     def run_resolution_test(self, req, res) -> dict:
-        setup = self._setup(req.compensator)
+        setup = self.state.nctf_setup(req.compensator)
         travel = self._travel()
         a = rq.StaircaseArgs.of(req, travel)
         step = a.step_m
@@ -378,7 +227,7 @@ class TunerNode(Node):
         return reply.staircase(res, sc, step)
 
     def run_warm_up(self, req, res) -> dict:
-        setup = self._setup("")
+        setup = self.state.nctf_setup("")
         a = rq.WarmUpArgs.of(req)
         t = self._travel()
         travel = (t.min_m, t.max_m)
@@ -390,12 +239,9 @@ class TunerNode(Node):
     def run_full_tuning(self, req: RunFullTuning.Request, res) -> dict:
         cfg = rq.procedure_config(req, self._travel())
         result = run_procedure(self.stage, cfg, self._progress_fn("run_full_tuning"))
-        ol, comps = result.open_loop, result.compensators
-        self.open_loop, self.kpu, self.compensators = ol, result.ultimate.kpu, comps
-        self._apply_compensator(comps[-1], ol.nct)
-        summary = reply.full_tuning(res, result)
-        res.report_yaml = to_yaml(summary)
-        return summary
+        self.state.adopt(result)
+        self._apply_compensator(result.compensators[-1], result.open_loop.nct)
+        return reply.full_tuning(res, result)
 
 
 def main(args=None) -> int:
