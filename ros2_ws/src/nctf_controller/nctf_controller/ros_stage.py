@@ -86,7 +86,9 @@ class RosStage:
         if self.cancel.is_set():
             raise CancelledError(where)
 
-    def _call(self, client, request, timeout_s: float | None = None):
+    def call(self, client, request, timeout_s: float | None = None):
+        """One service call on `client`, answered within timeout_s (default: the
+        stage's), else StageError naming the service and the node behind it."""
         timeout_s = self.timeout_s if timeout_s is None else timeout_s
         name = client.service_name  # resolved: "/stage/reset", or under a namespace
         who = {"stage": "simulator", "controller": "controller",
@@ -109,7 +111,7 @@ class RosStage:
     # -- Stage interface ------------------------------------------------------------
     def move_to_rest(self, x_m: float, cold: bool = False) -> None:
         self.check_cancelled("before a stage reset")
-        res = self._call(self._reset, ResetStage.Request(position_m=float(x_m), hold=True,
+        res = self.call(self._reset, ResetStage.Request(position_m=float(x_m), hold=True,
                                                          reset_friction_state=bool(cold)))
         self._pos = res.laser_position_m
         self._next_index = int(res.sample_index)
@@ -120,7 +122,7 @@ class RosStage:
 
     def set_friction(self, condition: str) -> None:
         self.check_cancelled("before a friction change")
-        self._call(self._friction, SetFrictionCondition.Request(condition=condition))
+        self.call(self._friction, SetFrictionCondition.Request(condition=condition))
 
     def run(self, setup: ControlSetup, reference_m: np.ndarray) -> RunRecord:
         self.check_cancelled("before a run")
@@ -148,13 +150,13 @@ class RosStage:
             reference_index=idx, reference_m=levels, n_samples=ref.size,
             start_index=self._next_index if self._held else -1,
         )
-        self._call(self._start, req)
+        self.call(self._start, req)
         hold_at = self._next_index + ref.size if self._held else None
         if hold_at is not None:  # lockstep: the run's samples, then held again
-            self._call(self._run_until, RunUntil.Request(until_index=hold_at))
+            self.call(self._run_until, RunUntil.Request(until_index=hold_at))
         deadline = time.monotonic() + 10.0 + ref.size * SAMPLE_PERIOD_S / self.min_rtf
         while True:
-            res = self._call(self._get, GetRun.Request(run_id=run_id))
+            res = self.call(self._get, GetRun.Request(run_id=run_id))
             if res.done:
                 break
             if not res.success:
@@ -201,7 +203,7 @@ class RosStage:
         that the next reset cannot overtake the run's last step."""
         deadline = time.monotonic() + self.stall_s
         while True:
-            res = self._call(self._run_until, RunUntil.Request(until_index=index))
+            res = self.call(self._run_until, RunUntil.Request(until_index=index))
             if res.sample_index >= index:
                 return
             if time.monotonic() > deadline:
@@ -232,9 +234,9 @@ class RosStage:
         return the index it holds at."""
         ahead = 50  # 10 ms of stage time; asked again if the stage got there first
         for _ in range(20):
-            now = self._call(self._run_until, RunUntil.Request(until_index=0)).sample_index
+            now = self.call(self._run_until, RunUntil.Request(until_index=0)).sample_index
             until = now + ahead
-            res = self._call(self._run_until, RunUntil.Request(until_index=until))
+            res = self.call(self._run_until, RunUntil.Request(until_index=until))
             if res.sample_index < until:
                 self._wait_held(until)
                 return until
@@ -250,7 +252,7 @@ class RosStage:
         """Let a stage held between runs go on (the end of an experiment): in lockstep the
         graph then steps it again with whatever the controller does next."""
         if self._held:
-            self._call(self._release, Trigger.Request())
+            self.call(self._release, Trigger.Request())
             self._held = False
 
     def begin_group(self, kind: str) -> None:

@@ -16,6 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from nctf_common.node_main import run_node
+from nctf_common.parameters import declare_parameters
 from nctf_common.qos import service_qos
 from nctf_common.timing import SAMPLE_PERIOD_S
 from nctf_msgs.msg import Progress
@@ -33,7 +34,6 @@ from nctf_msgs.srv import (
     StartRecording,
     StopRecording,
 )
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
@@ -67,8 +67,7 @@ class TunerNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        for name, (default, desc) in PARAMS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=desc))
+        declare_parameters(self, PARAMS)
         self._client_group = ReentrantCallbackGroup()
         self.stage = RosStage(self, self._client_group)
         self.pub_progress = self.create_publisher(Progress, "tuner/progress", 10)
@@ -120,16 +119,16 @@ class TunerNode(Node):
             return ""
         path = Path(self.get_parameter("bag_dir").value) / stamped(name)
         # a start waits up to the recorder's match_timeout_s (10 s) for the publishers
-        res = self.stage._call(self._rec_start, StartRecording.Request(bag_path=str(path)),
+        res = self.stage.call(self._rec_start, StartRecording.Request(bag_path=str(path)),
                                30.0)
         return res.bag_path
 
     def _record_stop(self, bag: str) -> str:
-        res = self.stage._call(self._rec_stop, StopRecording.Request(bag_path=bag), 30.0)
+        res = self.stage.call(self._rec_stop, StopRecording.Request(bag_path=bag), 30.0)
         return f"bag {res.bag_path}: {res.message_count} messages"
 
     def _set_idle(self) -> None:
-        self.stage._call(self._set_mode, SetControllerMode.Request(mode=Mode.IDLE.value))
+        self.stage.call(self._set_mode, SetControllerMode.Request(mode=Mode.IDLE.value))
 
     def _progress(self, experiment: str, message: str, fraction: float) -> None:
         m = Progress(experiment=experiment, message=message, fraction=float(fraction))
@@ -148,13 +147,13 @@ class TunerNode(Node):
 
     def _load(self, nct: Nct) -> None:
         """controller/load_nct (the origin is implied there)."""
-        self.stage._call(self._load_nct, LoadNct.Request(
+        self.stage.call(self._load_nct, LoadNct.Request(
             error_m=nct.e_knots[1:].tolist(), error_rate_m_s=nct.rate_knots[1:].tolist(),
             alpha_per_s=float(nct.alpha)))
 
     def _apply_compensator(self, comp: Compensator, nct: Nct) -> None:
         self._load(nct)
-        self.stage._call(self._set_mode, SetControllerMode.Request(
+        self.stage.call(self._set_mode, SetControllerMode.Request(
             mode=Mode.NCTF.value, set_gains=True, kp_a_s_per_m=comp.kp, ki_a_per_m=comp.ki,
             antiwindup=True))
 
