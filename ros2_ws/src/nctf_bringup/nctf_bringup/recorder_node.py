@@ -26,6 +26,7 @@ from nctf_common import intra_process
 from nctf_common.node_main import run_node
 from nctf_common.parameters import declare_parameters
 from nctf_common.qos import service_qos
+from nctf_common.take import take_raw
 from nctf_msgs.srv import StartRecording, StopRecording
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -35,6 +36,7 @@ from .bag.metadata import qos_profile
 from .bag.recording import DEFAULT_TOPICS, Recording, TopicSpec
 from .bag.writer import WriterError
 from .interfaces import interface_class
+from .recorder_matching import wait_receiving
 
 _MAX_TAKE = 2000  # messages taken per dispatch, so services and timers still get turns
 _PARAMS: dict[str, tuple[Any, str]] = {
@@ -96,13 +98,8 @@ class RecorderNode(Node):
                 if rec is not None:
                     rec.receive(topic, data)
                 n += 1
-                if n >= _MAX_TAKE:
+                if n >= _MAX_TAKE or (data := take_raw(sub)) is None:
                     return
-                with sub.handle:
-                    got = sub.handle.take_message(cls, True)
-                if got is None:
-                    return
-                data = got[0]
 
         def on_local(data: bytes, topic: str = topic) -> None:
             rec = self.recording
@@ -144,8 +141,9 @@ class RecorderNode(Node):
                 self._specs[t] = TopicSpec(found[0])
                 self._subscribe(t)
         t0 = time.monotonic()
-        late, taken = self._wait_receiving(
-            names, float(self.get_parameter("match_timeout_s").value))
+        late, taken = wait_receiving(
+            self, {t: (self._subs[t], self._specs[t].stream) for t in names},
+            float(self.get_parameter("match_timeout_s").value))
         waited_s = time.monotonic() - t0
         if not bag_path:
             stamp = time.strftime("%Y%m%d_%H%M%S")
@@ -167,52 +165,6 @@ class RecorderNode(Node):
             text += f"; not yet receiving from every publisher: {', '.join(late)}"
             self.get_logger().warning(text)
         return True, text, bag_path
-
-    def _not_receiving(self, topics: list[str], flowing: set[str]) -> list[str]:
-        """Topics not yet received from every publisher the graph lists for them: a
-        subscription that has matched fewer, or a per-sample stream (spec.stream) from
-        which no message has come yet."""
-        late = []
-        for t in topics:
-            listed = self.count_publishers(t)
-            matched = self._subs[t].get_publisher_count() + intra_process.local_publishers(t)
-            if matched < listed:
-                late.append(f"{t} (matched {matched} of {listed})")
-            elif listed and self._specs[t].stream and t not in flowing:
-                late.append(f"{t} (no message yet)")
-        return late
-
-    def _wait_receiving(self, topics: list[str], timeout_s: float
-                        ) -> tuple[list[str], list[tuple[str, bytes]]]:
-        """Wait until every publisher the graph lists is sending to this recorder;
-        returns what is still late and the messages taken meanwhile, to be written first.
-
-        The subscription matching a writer is only half of it: the writer must match the
-        subscription too before it sends, and under load that half came seconds later
-        (a bag lacked the first 5865 of 7500 /stage/state samples of a run). So a
-        per-sample stream counts only once a message of it has arrived: one is taken
-        here, which needs no executor. It is kept, not dropped: it can be the first
-        message a publisher sends (a replay that appeared while the recorder started
-        lost its first of 25000 messages when this one was dropped); the messages
-        after it stay queued in the subscription (KEEP_ALL), so the stream is unbroken.
-        """
-        # an in-process publisher's messages reach this recorder from its first on
-        flowing = {t for t in topics if intra_process.local_publishers(t)}
-        taken: list[tuple[str, bytes]] = []
-        end = time.monotonic() + timeout_s
-        while True:
-            for t in topics:
-                if self._specs[t].stream and t not in flowing:
-                    sub = self._subs[t]
-                    with sub.handle:
-                        got = sub.handle.take_message(sub.msg_type, True)
-                    if got is not None:
-                        flowing.add(t)
-                        taken.append((t, got[0]))
-            late = self._not_receiving(topics, flowing)
-            if not late or time.monotonic() > end:
-                return late, taken
-            time.sleep(0.01)
 
     def _on_start(self, request: StartRecording.Request, response: StartRecording.Response
                   ) -> StartRecording.Response:
@@ -277,13 +229,8 @@ class RecorderNode(Node):
         for topic, sub in self._subs.items():
             if topic not in rec.topics:
                 continue
-            cls = sub.msg_type
-            while True:
-                with sub.handle:
-                    got = sub.handle.take_message(cls, True)
-                if got is None:
-                    break
-                rec.receive(topic, got[0])
+            while (data := take_raw(sub)) is not None:
+                rec.receive(topic, data)
                 n += 1
         return n
 

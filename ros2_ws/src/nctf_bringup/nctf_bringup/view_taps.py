@@ -9,6 +9,7 @@ from collections import deque
 from typing import Any
 
 from nctf_common import intra_process
+from nctf_common.take import take_raw
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -94,6 +95,4 @@ class TapSource:
         """The next message a tap holds, or None."""
         if isinstance(source, LocalTap):
             return source.take()
-        with source.handle:
-            got = source.handle.take_message(source.msg_type, True)
-        return None if got is None else got[0]
+        return take_raw(source)
