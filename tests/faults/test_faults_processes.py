@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import re
 import time
 
@@ -85,147 +86,144 @@ def replaced(g, watch: StateWatch, cond, what: str, timeout_s: float = 60.0) -> 
         raise AssertionError(f"{exc}: {controller_link_report(g)}") from None
 
 
-def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_resumes():
-    with Graph("auto", nodes=("sim", "controller"), time_mode="realtime",
-               sim_params={"watchdog_samples": WATCHDOG, "initial_position_m": 10e-3}) as g:
+@contextlib.contextmanager
+def moving_stage(time_mode: str, **sim_params):
+    """The simulator and a controller driving the table open loop at 0.3 A (a move that
+    would run into the upper end stop if nobody stopped it), watched from outside:
+    yields (graph, client, timing watch, state watch)."""
+    with Graph("auto", nodes=("sim", "controller"), time_mode=time_mode,
+               sim_params=sim_params) as g:
         client = GraphClient(g.domain)
         timing = TimingWatch(g.domain)
         watch = StateWatch(g.domain)
         try:
-            # a move that would run into the upper end stop if nobody stopped it
             res = client.call(SetControllerMode, "controller/set_mode",
                               SetControllerMode.Request(mode="open_loop", current_a=0.3))
             assert res.success, res.message
-            # the move under way, and this client receiving the controller's commands
-            # (its subscription matched: the newest command is known after the kill)
-            watch.spin_until(lambda: sum(1 for s in watch.states if s[2] > 0.2) > 250
-                             and len(watch.commands) > 100, 30, "the move")
-            g.kill("controller")
-            t_kill = time.monotonic()
-            watch.spin(1.5)
-            # On a loaded machine the dead controller's last commands can reach the
-            # simulator late (seen: taken 48 ticks after the sample they answer, 1.5 s
-            # of wall time after the kill), and this client may not have seen them yet:
-            # its KEEP_ALL watch lags too. A command older than watchdog_samples (in
-            # samples) is never taken, so the final watchdog trip is the newest in the
-            # simulator's log that stays the newest while the stage runs on 1 s of
-            # samples past it. (Once, with the simulator starved to ~150 ticks/s, the
-            # newest trip 1 s past the newest command this watch had seen was followed by
-            # another, 500 ticks later, after the dead one's last command: late by the wall
-            # clock, in time by the stage's.)
-            newest = max(watch.commands)
-            watch.spin_until(lambda: watch.states[-1][0] > newest + 5000, 60,
-                             "1 s of samples after the dead controller's last command")
-
-            def final_trip() -> tuple[int, int, int]:
-                trips = re.findall(r"0 A at tick (\d+) \(last command, answering sample "
-                                   r"(-?\d+), taken at tick (-?\d+)\)",
-                                   g.proc("sim").log.read_text())
-                return tuple(int(v) for v in trips[-1])
-
-            trip, seen = final_trip(), None
-            while trip != seen:
-                seen = trip
-                watch.spin_until(lambda t=trip: watch.states[-1][0] > t[0] + 5000, 60,
-                                 "1 s of samples after the trip")
-                trip = final_trip()
-            n_trip, last_cmd, taken = trip
-            # watchdog_samples ticks after the tick that took the last command, 0 A is
-            # commanded; the next sample shows it applied (one sample of computation delay)
-            assert n_trip - taken == WATCHDOG, trip
-            after = [s for s in watch.states if s[0] > n_trip]
-            if after[0][0] == n_trip + 1:
-                assert after[0][2] == 0.0, after[:3]
-            else:  # this KEEP_ALL watch fell more than stream_depth samples behind the
-                # wall-clock-paced stream (seen beside CPU burners) and lost samples
-                print(f"the state watch lost samples {n_trip + 1}-{after[0][0] - 1}")
-            assert all(s[2] == 0.0 for s in after)
-            zero = n_trip + 1
-            end = watch.states[-1]
-            assert end[4] == "", f"stage fault {end[4]!r}: it ran into a stop"
-            assert end[2] == 0.0
-            moving = [s for s in watch.states if s[0] > end[0] - 500]
-            assert max(s[1] for s in moving) - min(s[1] for s in moving) < 20e-9, \
-                "the table still moves 0.9 s after the watchdog"
-            assert 10e-3 < end[1] < 50e-3
-
-            # the trip counted on stage/timing; the state watch is spun meanwhile (a fresh
-            # clone once got no report in 30 s from timing.next(), which leaves this 5 kHz
-            # reliable reader unread for that long)
-            watch.spin_until(lambda: (r := timing.latest()) is not None
-                             and r.watchdog_trips >= 1, 60,
-                             "stage/timing counting the watchdog trip")
-            print(f"last command (answering sample {last_cmd}) taken at tick {taken}; 0 A "
-                  f"applied from sample {zero} ({zero - taken} samples later); table at rest "
-                  f"at {end[1] * 1e3:.3f} mm; "
-                  f"{time.monotonic() - t_kill:.1f} s after the kill")
-            # a new controller takes over (idle: 0 A) and answers every sample again
-            def after_start():
-                wait_service(client, SetControllerMode, "controller/set_mode")
-                n0, before = len(watch.commands), timing.next()
-
-                def resumed() -> bool:
-                    # the simulator's word first: samples that got their command on time,
-                    # or late commands, since the restart (the dead controller gave
-                    # neither); then this client's own view, which may lag when loaded
-                    now = timing.latest()
-                    answered = (now.samples - before.samples) - (
-                        now.missing_commands - before.missing_commands) + (
-                        now.late_commands - before.late_commands)
-                    return answered > 1000 or len(watch.commands) - n0 > 1000
-                return resumed
-
-            g.restart("controller")
-            replaced(g, watch, after_start(), "commands from the new controller")
-            assert all(g.alive().values())
+            yield g, client, timing, watch
         finally:
             timing.close()
             watch.close()
             client.close()
+
+
+def test_realtime_controller_killed_mid_move_watchdog_stops_stage_and_restart_resumes():
+    with moving_stage("realtime", watchdog_samples=WATCHDOG,
+                      initial_position_m=10e-3) as (g, client, timing, watch):
+        # the move under way, and this client receiving the controller's commands
+        # (its subscription matched: the newest command is known after the kill)
+        watch.spin_until(lambda: sum(1 for s in watch.states if s[2] > 0.2) > 250
+                         and len(watch.commands) > 100, 30, "the move")
+        g.kill("controller")
+        t_kill = time.monotonic()
+        watch.spin(1.5)
+        # On a loaded machine the dead controller's last commands can reach the
+        # simulator late (seen: taken 48 ticks after the sample they answer, 1.5 s
+        # of wall time after the kill), and this client may not have seen them yet:
+        # its KEEP_ALL watch lags too. A command older than watchdog_samples (in
+        # samples) is never taken, so the final watchdog trip is the newest in the
+        # simulator's log that stays the newest while the stage runs on 1 s of
+        # samples past it. (Once, with the simulator starved to ~150 ticks/s, the
+        # newest trip 1 s past the newest command this watch had seen was followed by
+        # another, 500 ticks later, after the dead one's last command: late by the wall
+        # clock, in time by the stage's.)
+        newest = max(watch.commands)
+        watch.spin_until(lambda: watch.states[-1][0] > newest + 5000, 60,
+                         "1 s of samples after the dead controller's last command")
+
+        def final_trip() -> tuple[int, int, int]:
+            trips = re.findall(r"0 A at tick (\d+) \(last command, answering sample "
+                               r"(-?\d+), taken at tick (-?\d+)\)",
+                               g.proc("sim").log.read_text())
+            return tuple(int(v) for v in trips[-1])
+
+        trip, seen = final_trip(), None
+        while trip != seen:
+            seen = trip
+            watch.spin_until(lambda t=trip: watch.states[-1][0] > t[0] + 5000, 60,
+                             "1 s of samples after the trip")
+            trip = final_trip()
+        n_trip, last_cmd, taken = trip
+        # watchdog_samples ticks after the tick that took the last command, 0 A is
+        # commanded; the next sample shows it applied (one sample of computation delay)
+        assert n_trip - taken == WATCHDOG, trip
+        after = [s for s in watch.states if s[0] > n_trip]
+        if after[0][0] == n_trip + 1:
+            assert after[0][2] == 0.0, after[:3]
+        else:  # this KEEP_ALL watch fell more than stream_depth samples behind the
+            # wall-clock-paced stream (seen beside CPU burners) and lost samples
+            print(f"the state watch lost samples {n_trip + 1}-{after[0][0] - 1}")
+        assert all(s[2] == 0.0 for s in after)
+        zero = n_trip + 1
+        end = watch.states[-1]
+        assert end[4] == "", f"stage fault {end[4]!r}: it ran into a stop"
+        assert end[2] == 0.0
+        moving = [s for s in watch.states if s[0] > end[0] - 500]
+        assert max(s[1] for s in moving) - min(s[1] for s in moving) < 20e-9, \
+            "the table still moves 0.9 s after the watchdog"
+        assert 10e-3 < end[1] < 50e-3
+
+        # the trip counted on stage/timing; the state watch is spun meanwhile (a fresh
+        # clone once got no report in 30 s from timing.next(), which leaves this 5 kHz
+        # reliable reader unread for that long)
+        watch.spin_until(lambda: (r := timing.latest()) is not None
+                         and r.watchdog_trips >= 1, 60,
+                         "stage/timing counting the watchdog trip")
+        print(f"last command (answering sample {last_cmd}) taken at tick {taken}; 0 A "
+              f"applied from sample {zero} ({zero - taken} samples later); table at rest "
+              f"at {end[1] * 1e3:.3f} mm; "
+              f"{time.monotonic() - t_kill:.1f} s after the kill")
+        # a new controller takes over (idle: 0 A) and answers every sample again
+        def after_start():
+            wait_service(client, SetControllerMode, "controller/set_mode")
+            n0, before = len(watch.commands), timing.next()
+
+            def resumed() -> bool:
+                # the simulator's word first: samples that got their command on time,
+                # or late commands, since the restart (the dead controller gave
+                # neither); then this client's own view, which may lag when loaded
+                now = timing.latest()
+                answered = (now.samples - before.samples) - (
+                    now.missing_commands - before.missing_commands) + (
+                    now.late_commands - before.late_commands)
+                return answered > 1000 or len(watch.commands) - n0 > 1000
+            return resumed
+
+        g.restart("controller")
+        replaced(g, watch, after_start(), "commands from the new controller")
+        assert all(g.alive().values())
 
 
 def test_lockstep_controller_killed_holds_and_reports_then_restart_resumes():
-    with Graph("auto", nodes=("sim", "controller"), time_mode="lockstep",
-               sim_params={"lockstep_resend_s": 0.2}) as g:
-        client = GraphClient(g.domain)
-        timing = TimingWatch(g.domain)
-        watch = StateWatch(g.domain)
-        try:
-            res = client.call(SetControllerMode, "controller/set_mode",
-                              SetControllerMode.Request(mode="open_loop", current_a=0.3))
-            assert res.success, res.message
-            watch.spin_until(lambda: len(watch.states) > 2000, 30, "2000 samples")
-            g.kill("controller")
-            # Where it holds is the simulator's own word: while nobody answers it resends
-            # the sample and stage/timing every lockstep_resend_s, `samples` standing and
-            # `missing_commands` growing. (This client's view may lag by thousands of
-            # samples and stall for a reliable retransmission, so it cannot decide that.)
-            rep, end = timing.next(), time.monotonic() + 30
-            while True:
-                last, rep = rep, timing.next()
-                if rep.samples == last.samples and rep.missing_commands > last.missing_commands:
-                    break
-                assert time.monotonic() < end, "lockstep never stopped without a controller"
-            k_held = rep.samples
-            watch.spin(1.0)
-            later = timing.next()
-            assert later.samples == k_held, "lockstep went on without a controller"
-            assert later.missing_commands > rep.missing_commands, "the hold is not reported"
-            # every sample up to the held one reaches this client, and none beyond it
-            watch.spin_until(lambda: watch.states[-1][0] >= k_held, 60, f"sample {k_held}")
-            watch.spin(0.5)
-            held = [s for s in watch.states if s[0] >= k_held]
-            assert {s[0] for s in held} == {k_held}, "lockstep went on without a controller"
-            assert len(held) > 1, "the held sample is not resent"
-            assert len({s[1] for s in held}) == 1, "the table moved while held"
-            g.restart("controller")
-            replaced(g, watch, lambda: watch.states[-1][0] > k_held + 1000,
-                     "lockstep resuming with the new controller")
-            assert watch.states[-1][4] == ""
-        finally:
-            timing.close()
-            watch.close()
-            client.close()
+    with moving_stage("lockstep", lockstep_resend_s=0.2) as (g, _client, timing, watch):
+        watch.spin_until(lambda: len(watch.states) > 2000, 30, "2000 samples")
+        g.kill("controller")
+        # Where it holds is the simulator's own word: while nobody answers it resends
+        # the sample and stage/timing every lockstep_resend_s, `samples` standing and
+        # `missing_commands` growing. (This client's view may lag by thousands of
+        # samples and stall for a reliable retransmission, so it cannot decide that.)
+        rep, end = timing.next(), time.monotonic() + 30
+        while True:
+            last, rep = rep, timing.next()
+            if rep.samples == last.samples and rep.missing_commands > last.missing_commands:
+                break
+            assert time.monotonic() < end, "lockstep never stopped without a controller"
+        k_held = rep.samples
+        watch.spin(1.0)
+        later = timing.next()
+        assert later.samples == k_held, "lockstep went on without a controller"
+        assert later.missing_commands > rep.missing_commands, "the hold is not reported"
+        # every sample up to the held one reaches this client, and none beyond it
+        watch.spin_until(lambda: watch.states[-1][0] >= k_held, 60, f"sample {k_held}")
+        watch.spin(0.5)
+        held = [s for s in watch.states if s[0] >= k_held]
+        assert {s[0] for s in held} == {k_held}, "lockstep went on without a controller"
+        assert len(held) > 1, "the held sample is not resent"
+        assert len({s[1] for s in held}) == 1, "the table moved while held"
+        g.restart("controller")
+        replaced(g, watch, lambda: watch.states[-1][0] > k_held + 1000,
+                 "lockstep resuming with the new controller")
+        assert watch.states[-1][4] == ""
 
 
 def test_simulator_restart_fails_the_running_experiment_clearly_and_the_next_one_works():
