@@ -55,7 +55,7 @@ def test_a_failing_plant_trips_the_drive_with_an_error_and_a_reset_recovers(sim)
     # as a tripped drive: the samples go on, with the last readings, 0 A and the fault
     # (so a run under way ends with it rather than waiting for samples)
     published = []
-    sim.pub_state.publish = published.append
+    sim.stage_publishers.state.publish = published.append
     for _ in range(3):
         _advance(sim)
     assert sim.k == k_failed + 3
@@ -90,7 +90,7 @@ def test_a_run_under_way_when_the_plant_fails_ends_with_the_fault_not_a_stall():
         ctrl = ControllerNode()
         try:
             to_ctrl, to_sim = [], []
-            sim.pub_state.publish = to_ctrl.append
+            sim.stage_publishers.state.publish = to_ctrl.append
             ctrl.pub_cmd.publish = to_sim.append
             ctrl.pub_state.publish = lambda _msg: None
             n = 400

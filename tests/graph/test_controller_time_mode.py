@@ -131,7 +131,7 @@ def test_simulator_counts_resets_and_friction_changes_in_stage_state():
 
     with in_process_node(SimNode, mode_args("lockstep")) as node:
         seen: list[tuple[int, int]] = []  # (sample index, reset count)
-        node.pub_state.publish = lambda data: seen.append(
+        node.stage_publishers.state.publish = lambda data: seen.append(
             (read_state(data)[2], read_state(data)[7]))
         node._publish_sample()
         node._publish_sample()  # a lockstep resend: same sample, same count

@@ -8,9 +8,10 @@ set_friction. The node only wires, without ROS the modules beside it are:
   answering k, resent after `lockstep_resend_s`; realtime: one sample of computation
   delay, zero-order hold, watchdog) and the command statistics;
 - stage_services: what the services do (the lockstep hold between the tuner's runs);
+- stage_publishers: what is published when (the per-sample messages packed straight
+  into CDR bytes; commands are taken as raw CDR too, nctf_common.cdr);
 - realtime_loop: the 5 kHz tick loop; node_params: the parameters and their checks.
-Physical parameters take effect at the next reset. The per-sample messages are packed
-straight into CDR bytes and commands are taken as raw CDR (nctf_common.cdr).
+Physical parameters take effect at the next reset.
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ import os
 import threading
 import time
 
-from builtin_interfaces.msg import Time
 from nctf_common import cdr, intra_process
 from nctf_common.node_main import run_node, start_or_destroy
 from nctf_common.parameters import declare_parameters
@@ -28,17 +28,14 @@ from nctf_common.qos import (
     control_loop_qos,
     service_qos,
     stream_depth_default,
-    stream_qos,
 )
 from nctf_common.timing import SAMPLE_PERIOD_S
-from nctf_msgs.msg import CurrentCommand, StageState, StageTruth, TimingStats
+from nctf_msgs.msg import CurrentCommand
 from nctf_msgs.srv import ResetStage, RunUntil, SetFrictionCondition
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from .drive import CommandStats, RealtimeDrive
@@ -52,6 +49,7 @@ from .node_params import (
 )
 from .realtime_loop import spin_realtime
 from .stage_core import STAGE_PARAM_NAMES, StageCore
+from .stage_publishers import StagePublishers
 from .stage_services import Answer, StageServices
 
 NODE_NAME = "ballscrew_sim"
@@ -76,13 +74,7 @@ class SimNode(Node):
         mode = self.cfg["time_mode"]
         self.lockstep = mode == "lockstep"
 
-        stream = stream_qos(self.cfg["stream_depth"])
-        self.pub_state = intra_process.publisher(self, StageState, "stage/state", stream)
-        self.pub_truth = intra_process.publisher(self, StageTruth, "stage/truth", stream)
-        # /clock deep too (5 s at 1 kHz): with depth 10 a recorder lagging 10 ms lost clocks
-        self.pub_clock = intra_process.publisher(
-            self, Clock, "/clock", QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
-        self.pub_timing = intra_process.publisher(self, TimingStats, "stage/timing", 10)
+        self.stage_publishers = StagePublishers(self, self.cfg["stream_depth"], mode)
         intra_process.subscription(self, CurrentCommand, "stage/current_command",
                                    self._on_command, control_loop_qos(mode))
         for srv_type, name, handler in (
@@ -101,7 +93,6 @@ class SimNode(Node):
         self.stage_services = StageServices(self.core, self.lockstep)
         self.hold = self.stage_services.hold
         self.stats = CommandStats()
-        self._sent_wall = time.perf_counter()
         self.stats.rate_mark = (time.perf_counter(), 0)
         self.drive = RealtimeDrive(int(self.cfg["watchdog_samples"]))
         self._refresh_counts()
@@ -139,37 +130,13 @@ class SimNode(Node):
 
     def _refresh_counts(self) -> None:
         """The per-sample code reads these instead of converting cfg values each time."""
-        self._publish_truth = bool(self.cfg["publish_truth"])
-        (watchdog, self._clock_every, self._stats_every,
-         self._truth_every) = (int(self.cfg[name]) for name in COUNT_PARAMS)
-        self.drive.watchdog_samples = watchdog
+        pubs = self.stage_publishers
+        pubs.publish_truth = bool(self.cfg["publish_truth"])
+        (self.drive.watchdog_samples, pubs.clock_every, pubs.stats_every,
+         pubs.truth_every) = (int(self.cfg[name]) for name in COUNT_PARAMS)
 
-    # -- publishing -----------------------------------------------------------------
     def _publish_sample(self) -> None:
-        """stage/state first (the controller waits for it), then the rest; after a plant
-        failure no stage/truth (StageCore.sample)."""
-        k = self.k
-        sec, nsec = cdr.sec_nsec(k * self.sample_period_s)
-        s, values = self.core.sample()
-        self.pub_state.publish(cdr.stage_state(sec, nsec, k, *values, self.core.resets))
-        self._sent_wall = time.perf_counter()
-        if s is not None and self._publish_truth and k % self._truth_every == 0:
-            self.pub_truth.publish(
-                cdr.stage_truth(sec, nsec, k, self.core.truth(s), self.core.condition))
-        if k % self._clock_every == 0:
-            self.pub_clock.publish(Clock(clock=Time(sec=sec, nanosec=nsec)))
-        if k % self._stats_every == 0:
-            self._publish_timing(k)
-
-    def _publish_timing(self, k: int) -> None:
-        m = TimingStats()
-        sec, nsec = cdr.sec_nsec(k * self.sample_period_s)
-        m.header.stamp = Time(sec=sec, nanosec=nsec)
-        m.time_mode = "lockstep" if self.lockstep else "realtime"
-        for name, value in self.stats.timing_fields(k, time.perf_counter(),
-                                                    self.sample_period_s).items():
-            setattr(m, name, value)
-        self.pub_timing.publish(m)
+        self.stage_publishers.sample(self.core, self.stats)
 
     # -- commands ---------------------------------------------------------------------
     def _command(self, data: bytes) -> tuple[int, float]:
@@ -184,7 +151,7 @@ class SimNode(Node):
 
     def _on_command(self, data: bytes) -> None:
         k, current = self._command(data)
-        lat = time.perf_counter() - self._sent_wall
+        lat = time.perf_counter() - self.stage_publishers.sent_wall_s
         if not self.lockstep:
             if self.drive.offer(k, current, self.k):
                 self.stats.add_latency(lat)
@@ -204,14 +171,14 @@ class SimNode(Node):
         with self._lock:
             if self.hold.held:
                 return
-            waited = time.perf_counter() - self._sent_wall
+            waited = time.perf_counter() - self.stage_publishers.sent_wall_s
             if waited > float(self.cfg["lockstep_resend_s"]):
                 self.stats.missing += 1
                 self.get_logger().warn(
                     f"lockstep: no command for sample {self.k} after {waited:.1f} s; "
                     "holding and resending", throttle_duration_sec=5.0)
                 self._publish_sample()
-                self._publish_timing(self.k)
+                self.stage_publishers.timing_report(self.k, self.stats)
 
     def realtime_tick(self) -> None:
         """One 5 kHz tick: apply the command answering the last published sample (or hold
