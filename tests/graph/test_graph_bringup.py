@@ -205,6 +205,24 @@ def test_graph_api_starts_and_stops_its_nodes_and_refuses_a_foreign_node(tmp_pat
             assert graph.is_running(child)
 
 
+def test_a_node_stopped_as_it_starts_stops_on_the_sigint(tmp_path):
+    """A SIGINT in a node's first milliseconds stops it. With PYTHONWARNINGS in the
+    graph's environment the interpreter imported warnings at start-up, a SIGINT during
+    that import was swallowed ("'import warnings' failed"), and the node ran on until
+    the SIGKILL 10 s later (Ctrl-C on `graph up` as it starts, a test stopping a node it
+    has just started). The delays sweep the interpreter's start-up."""
+    exe = REPO_INSTALL / "ballscrew_sim" / "lib" / "ballscrew_sim" / "sim_node"
+    with domain_id() as dom:
+        env = ros_env(REPO_INSTALL, dom, ros_home=tmp_path / "ros")
+        for delay_ms in range(0, 120, 8):
+            p = subprocess.Popen([str(exe)], env=env, stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL,
+                                 start_new_session=True)
+            time.sleep(delay_ms / 1000)
+            res = graph.stop_pid(p.pid, popen=p, grace_s=3.0)
+            assert res.how == "sigint", (delay_ms, res)
+
+
 def _child_of(pid: int, timeout: float = 10.0) -> int:
     """The command `timeout` (RosProcess) started."""
     deadline = time.monotonic() + timeout

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import signal
 import threading
+import warnings
 from collections.abc import Callable, Sequence
 
 import rclpy
@@ -57,6 +58,13 @@ def run_nodes(makers: Sequence[Callable[[], object]], make_executor: Callable[[]
     teardown a second SIGINT (ros2 launch sends one after the terminal's) is ignored.
     """
     stop = threading.Event()
+    # rclpy reports a service reply it had to drop (the client's reply reader was not
+    # matched within the writer's 100 ms) as a RuntimeWarning, shown once per process by
+    # default; every one of them belongs in the node's log. (Set here, not with
+    # PYTHONWARNINGS: that makes the interpreter import warnings at start-up, and a
+    # SIGINT in that import is swallowed, so a node stopped as it starts ran on.)
+    warnings.filterwarnings("always", message="failed to send response",
+                            category=RuntimeWarning)
     if before_init is not None:
         before_init()
     if spin_once_loop:

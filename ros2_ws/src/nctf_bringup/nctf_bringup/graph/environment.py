@@ -69,10 +69,6 @@ def ros_env(
     ).stdout
     env = dict(item.split("=", 1) for item in out.decode().split("\0") if "=" in item)
     env["PYTHONUNBUFFERED"] = "1"
-    # rclpy reports a service reply it had to drop (the client's reply reader was not
-    # matched within the writer's 100 ms) as a RuntimeWarning, shown once per process by
-    # default; every one of them is wanted in the node's log.
-    env.setdefault("PYTHONWARNINGS", "always:failed to send response:RuntimeWarning")
     env["NCTF_GRAPH_ENV"] = str(install)  # marks an environment made here
     if domain is not None:
         env["ROS_DOMAIN_ID"] = str(domain)
