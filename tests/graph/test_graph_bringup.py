@@ -91,6 +91,11 @@ def test_graph_up_status_twice_down_leaves_no_strays(tmp_path, flags, keys):
             for name in ("ballscrew_sim: up", "nctf_controller: up", "nctf_tuner: up",
                          "position_mm:", "mode: idle", "time_mode: lockstep"):
                 assert name in cli.stdout, cli.stdout
+            # `nctf status | head -3` with the reader gone: the shell's SIGPIPE status and
+            # no traceback (it printed a BrokenPipeError's)
+            closed = cli_into_closed_pipe([*CLI, *o, "status"])
+            assert closed.returncode == 141 and "Traceback" not in closed.stderr, \
+                closed.stderr
 
             os.kill(pids["tuner"], signal.SIGKILL)  # a node dies: `up` refuses, `down` copes
             assert _wait_gone(pids["tuner"])
@@ -221,6 +226,17 @@ def test_a_node_stopped_as_it_starts_stops_on_the_sigint(tmp_path):
             time.sleep(delay_ms / 1000)
             res = graph.stop_pid(p.pid, popen=p, grace_s=3.0)
             assert res.how == "sigint", (delay_ms, res)
+
+
+def cli_into_closed_pipe(cmd: list[str]) -> subprocess.CompletedProcess:
+    """Run cmd with its stdout a pipe whose reader has already gone."""
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        return subprocess.run(cmd, stdout=w, stderr=subprocess.PIPE, text=True, timeout=60,
+                              stdin=subprocess.DEVNULL)
+    finally:
+        os.close(w)
 
 
 def _child_of(pid: int, timeout: float = 10.0) -> int:

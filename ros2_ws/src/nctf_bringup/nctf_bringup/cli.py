@@ -577,6 +577,17 @@ COMMANDS = {
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except BrokenPipeError:
+        # the reader went away (`nctf status | head -3`): stop quietly, as a shell tool
+        # killed by SIGPIPE does; stdout goes to /dev/null so that the interpreter's
+        # final flush does not fail too
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
+
+
+def _main(argv: list[str] | None) -> int:
     args = parser().parse_args(argv)
     if args.domain_id is None:
         args.domain_id = graph.default_domain()
