@@ -266,13 +266,6 @@ class BagReader:
                                        int(self._counts.get(cid, 0)), dict(ch.metadata))
                 for cid, ch in self._channels.items()}
 
-    def schema_text(self, type_name: str) -> str:
-        """The stored ros2msg definition of ``type_name``."""
-        for s in self._schemas.values():
-            if s.name == type_name:
-                return s.data.decode("utf-8")
-        raise BagError(f"{self.mcap_path}: no schema for {type_name}")
-
     def require(self, topics: Iterable[str]) -> None:
         """Raise MissingTopicError naming every topic in ``topics`` the bag lacks (or
         holds no readable message of)."""

@@ -152,10 +152,6 @@ class Recording:
         return all(self._seen[n].last_stamp_ns >= self._last_stop_ns
                    for n in self._stamped if self._seen[n].received)
 
-    @property
-    def open_runs(self) -> set[str]:
-        return set(self._open_runs)
-
     def close(self) -> ClosedBag:
         """Close the bag; metadata.yaml gets the written counts (== received)."""
         return self._writer.close(extra_counts=self.received())

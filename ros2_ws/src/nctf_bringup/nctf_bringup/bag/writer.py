@@ -176,13 +176,6 @@ class BagWriter:
                           seq, data)
         return log_time_ns
 
-    def write_topic(self, topic: str, data: bytes, log_time_ns: int | None = None) -> int:
-        """``write`` by topic name (the topic must have been added)."""
-        t = self._topics.get(topic)
-        if t is None:
-            raise WriterError(f"{topic}: not added to {self.path}")
-        return self.write(t.channel_id, data, log_time_ns)
-
     # -- annotations ---------------------------------------------------------------------
     def add_metadata(self, name: str, values: Mapping[str, Any], custom: bool = True) -> None:
         """An MCAP metadata record (string map); with ``custom`` also kept for

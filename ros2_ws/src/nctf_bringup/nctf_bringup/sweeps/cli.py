@@ -22,7 +22,6 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Any
 
 import yaml
 from nctf_controller.studies import StudyConfig, format_summary, results_to_dict, summary_rows
@@ -215,15 +214,6 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"{args.what} takes no file")
     code, _, _ = run(build_sweep(args), args)
     return code
-
-
-def load_outcome(path: Path) -> dict[str, Any]:
-    """Key -> decoded result of every "ok" task of a results file (for analysis)."""
-    from .runner import decode
-    from .store import read_sweep_file
-
-    _, records = read_sweep_file(path)
-    return {r["key"]: decode(r["kind"], r["result"]) for r in records if r["status"] == "ok"}
 
 
 if __name__ == "__main__":
