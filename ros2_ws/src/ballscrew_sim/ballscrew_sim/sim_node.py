@@ -216,8 +216,9 @@ class SimNode(Node):
 
     def _on_reset(self, req: ResetStage.Request, res: ResetStage.Response):
         with self._lock:
-            self._answer(self.stage_services.reset(req.position_m, req.reset_friction_state,
-                                             bool(req.hold)), res)
+            answer = self.stage_services.reset(req.position_m, req.reset_friction_state,
+                                               bool(req.hold))
+            self._answer(answer, res)
             res.sample_index = self.k
             res.laser_position_m = self.plant.sample().laser_m
             res.held = self.hold.held

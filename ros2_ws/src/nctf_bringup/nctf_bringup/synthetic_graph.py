@@ -29,7 +29,15 @@ import yaml
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .bag.synthetic import T, step_signal
+from .bag.synthetic import (
+    STEP_BAND_M,
+    STEP_HEIGHT_M,
+    STEP_X0_M,
+    T,
+    stamp,
+    step_parameters,
+    step_signal,
+)
 
 STREAMS = ("/stage/state", "/stage/truth", "/stage/current_command", "/controller/state")
 
@@ -60,7 +68,7 @@ def main() -> int:
     from rosgraph_msgs.msg import Clock
 
     rclpy.init()
-    node = Node("bag_publisher")
+    node = Node("synthetic_graph")
     # KEEP_ALL: a reliable KEEP_LAST writer drops unacknowledged samples once its depth
     # is exceeded, so a recorder lagging by more than `depth` samples would lose them.
     # KEEP_ALL makes a lagging reader slow the writer down instead (the graph's
@@ -128,12 +136,8 @@ def main() -> int:
             print(f"recorder/start refused: {r.message}", file=sys.stderr)
             return 1
 
-    def stamp(msg, idx: int) -> None:
-        ns = idx * 200_000
-        msg.sec, msg.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
-
     n, k0 = args.samples, args.first_index
-    x0, h, band = 10e-3, 1e-6, 10e-9
+    x0, h, band = STEP_X0_M, STEP_HEIGHT_M, STEP_BAND_M
     n_lead = min(100, n // 10)
     run_n = n - 2 * n_lead
     x = np.full(n, x0)
@@ -152,10 +156,7 @@ def main() -> int:
     def marker(phase: str, idx: int) -> None:
         mk.experiment, mk.run_id, mk.phase = "step", "step-1", phase
         stamp(mk.header.stamp, idx)
-        mk.parameters_yaml = yaml.safe_dump({
-            "start_index": k0 + n_lead, "n_samples": run_n, "height_m": h, "x0_m": x0,
-            "target_m": x0 + h, "band_m": band, "mode": "nctf", "kp_a_s_per_m": 1800.0,
-            "ki_a_per_m": 2.0e5, "antiwindup": True})
+        mk.parameters_yaml = yaml.safe_dump(step_parameters(k0 + n_lead, run_n))
         mk.result_yaml = yaml.safe_dump(live_d) if phase == "stop" else ""
         mk.success = phase == "stop"
         publish("/experiment_markers", mk)

@@ -112,7 +112,7 @@ class RosStage:
     def move_to_rest(self, x_m: float, cold: bool = False) -> None:
         self.check_cancelled("before a stage reset")
         res = self.call(self._reset, ResetStage.Request(position_m=float(x_m), hold=True,
-                                                         reset_friction_state=bool(cold)))
+                                                        reset_friction_state=bool(cold)))
         self._pos = res.laser_position_m
         self._next_index = int(res.sample_index)
         self._held = bool(res.held)

@@ -120,7 +120,7 @@ class TunerNode(Node):
         path = Path(self.get_parameter("bag_dir").value) / stamped(name)
         # a start waits up to the recorder's match_timeout_s (10 s) for the publishers
         res = self.stage.call(self._rec_start, StartRecording.Request(bag_path=str(path)),
-                               30.0)
+                              30.0)
         return res.bag_path
 
     def _record_stop(self, bag: str) -> str:

@@ -33,8 +33,20 @@ TOPICS = {
 }
 
 
-def _stamp(t, idx: int) -> None:
+STEP_X0_M, STEP_HEIGHT_M, STEP_BAND_M = 10e-3, 1e-6, 10e-9
+"""The synthetic step run: from 10 mm up 1 um, settled within +/-10 nm."""
+
+
+def stamp(t, idx: int) -> None:
+    """A builtin_interfaces/Time set to sample idx's stage time (idx * 0.2 ms)."""
     t.sec, t.nanosec = divmod(idx * 200_000, 1_000_000_000)
+
+
+def step_parameters(start_index: int, n_samples: int) -> dict:
+    """The step run's parameters_yaml, as the tuner marks a run."""
+    return {"start_index": start_index, "n_samples": n_samples, "height_m": STEP_HEIGHT_M,
+            "x0_m": STEP_X0_M, "target_m": STEP_X0_M + STEP_HEIGHT_M, "band_m": STEP_BAND_M,
+            "mode": "nctf", "kp_a_s_per_m": 1800.0, "ki_a_per_m": 2.0e5, "antiwindup": True}
 
 
 def step_signal(n: int, x0: float, h: float, seed: int = 2) -> np.ndarray:
@@ -70,7 +82,7 @@ def write_step_bag(folder: Path, n: int = 3000, first_index: int = 500,
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
 
-    x0, h, band = 10e-3, 1e-6, 10e-9
+    x0, h, band = STEP_X0_M, STEP_HEIGHT_M, STEP_BAND_M
     lead = 100
     run_n = n - 2 * lead
     x = np.full(n, x0)
@@ -81,9 +93,7 @@ def write_step_bag(folder: Path, n: int = 3000, first_index: int = 500,
     live = dataclasses.asdict(step_metrics(np.arange(run_n) * T, run, run[0], run[0] + h,
                                            band_m=band, saturated=saturated))
     live = json.loads(json.dumps(live))  # tuples become lists, as through YAML
-    params = {"start_index": first_index + lead, "n_samples": run_n, "height_m": h,
-              "x0_m": x0, "target_m": x0 + h, "band_m": band, "mode": "nctf",
-              "kp_a_s_per_m": 1800.0, "ki_a_per_m": 2.0e5, "antiwindup": True}
+    params = step_parameters(first_index + lead, run_n)
     written: dict = {"counts": dict.fromkeys(TOPICS, 0), "state_cdr": [], "live": live,
                      "params": params}
     with BagWriter(folder, chunk_size=chunk_size) as w:
@@ -109,7 +119,7 @@ def write_step_bag(folder: Path, n: int = 3000, first_index: int = 500,
                                  parameters_yaml=yaml.safe_dump(params),
                                  result_yaml=yaml.safe_dump(live) if phase == "stop" else "",
                                  success=phase == "stop")
-            _stamp(m.header.stamp, idx)
+            stamp(m.header.stamp, idx)
             put("/experiment_markers", m)
 
         for k in range(n):
@@ -117,7 +127,7 @@ def write_step_bag(folder: Path, n: int = 3000, first_index: int = 500,
             ref = x0 + h if k >= lead else x0
             if k == lead:
                 r = PositionReference(position_m=x0 + h)
-                _stamp(r.header.stamp, idx)
+                stamp(r.header.stamp, idx)
                 put("/reference", r)
                 marker("start", idx)
                 p = Progress(experiment="step", message="running", fraction=0.0)
@@ -131,18 +141,18 @@ def write_step_bag(folder: Path, n: int = 3000, first_index: int = 500,
                                  position_m=float(x[k]), error_m=ref - float(x[k]),
                                  command_a=c.current_a)
             for m in (s, tr, c, cs):
-                _stamp(m.header.stamp, idx)
+                stamp(m.header.stamp, idx)
             put("/stage/state", s)
             put("/stage/truth", tr)
             put("/stage/current_command", c)
             put("/controller/state", cs)
             if idx % 5 == 0:
                 clk = Clock()
-                _stamp(clk.clock, idx)
+                stamp(clk.clock, idx)
                 put("/clock", clk)
             if idx % 500 == 0:
                 ts = TimingStats(time_mode="lockstep", samples=idx)
-                _stamp(ts.header.stamp, idx)
+                stamp(ts.header.stamp, idx)
                 put("/stage/timing", ts)
             if k == lead + run_n - 1:
                 marker("stop", idx)
